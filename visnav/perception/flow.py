@@ -1,0 +1,142 @@
+"""Optical flow (OpenCV DIS) between consecutive frames and the obstacle-motion features built on it."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from visnav.perception.config import FlowConfig
+
+_DIS_PRESETS = {
+    "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+    "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+    "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+}
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """An RGB frame (HWC uint8, CHW uint8 or CHW float in [0, 1]) as HW uint8 grey."""
+    if image.ndim == 3 and image.shape[0] == 3 and image.shape[-1] != 3:
+        image = np.transpose(image, (1, 2, 0))
+    if image.dtype != np.uint8:
+        image = np.clip(image * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    image = np.ascontiguousarray(image)
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+
+
+class DenseFlow:
+    """Dense optical flow with OpenCV's DIS (Dense Inverse Search) method."""
+
+    def __init__(self, preset: str = "fast") -> None:
+        """Args:
+        preset: ``"ultrafast"``, ``"fast"`` or ``"medium"`` (accuracy/speed trade-off).
+        """
+        self._dis = cv2.DISOpticalFlow.create(_DIS_PRESETS[preset])
+
+    def __call__(self, prev_gray: np.ndarray, next_gray: np.ndarray) -> np.ndarray:
+        """Flow from ``prev_gray`` to ``next_gray``.
+
+        Returns:
+            (H, W, 2) float32 displacement in pixels per frame: ``next(p + flow(p)) ≈ prev(p)``.
+        """
+        return self._dis.calc(prev_gray, next_gray, None)
+
+
+class FlowFeatureExtractor:
+    """Stateful per-stream extractor of obstacle-motion trend features.
+
+    For each cell of a ``grid_rows × grid_cols`` grid it reports, all in per-second units so the
+    numbers do not depend on the resolution:
+
+    * mean flow x and y, in image widths per second (lateral drift of what is in the cell: a
+      pedestrian crossing, a vehicle changing lanes);
+    * divergence ``∂u/∂x + ∂v/∂y`` in 1/s (local expansion: something in the cell is getting
+      closer, whatever its position);
+    * inverse time-to-contact in 1/s, from the radial flow about the image centre (for a
+      forward-moving camera the focus of expansion): flow = r / TTC for a surface approached at
+      constant speed, so ``mean(r·f / |r|²)`` estimates 1/TTC. Positive = approaching.
+
+    The vector is laid out region-major (row by row, left to right), features in the order above.
+    The first frame after :meth:`reset` has no predecessor and yields zeros.
+    """
+
+    def __init__(self, config: FlowConfig | None = None) -> None:
+        """Args:
+        config: grid, frame rate and DIS preset.
+        """
+        self.config = config or FlowConfig()
+        self._flow = DenseFlow(self.config.preset)
+        self._prev: np.ndarray | None = None
+        self._geometry: tuple[int, int] | None = None
+        self.last_flow: np.ndarray | None = None
+
+    @property
+    def feature_dim(self) -> int:
+        """Length of the returned feature vector."""
+        return self.config.feature_dim
+
+    def reset(self) -> None:
+        """Forgets the previous frame (call at episode start)."""
+        self._prev = None
+        self.last_flow = None
+
+    def _prepare_geometry(self, height: int, width: int) -> None:
+        if self._geometry == (height, width):
+            return
+        rows, cols = self.config.grid_rows, self.config.grid_cols
+        self._row_edges = np.linspace(0, height, rows + 1).round().astype(int)
+        self._col_edges = np.linspace(0, width, cols + 1).round().astype(int)
+        v, u = np.mgrid[0:height, 0:width].astype(np.float32)
+        rx, ry = u - (width - 1) / 2.0, v - (height - 1) / 2.0
+        r2 = rx * rx + ry * ry
+        # The centre pixels carry no radial information (r ≈ 0) and would divide by ~0.
+        self._radial_weight = np.where(r2 >= 1.0, 1.0 / np.maximum(r2, 1.0), 0.0).astype(np.float32)
+        self._rx, self._ry = rx, ry
+        self._geometry = (height, width)
+
+    def features_from_flow(self, flow: np.ndarray) -> np.ndarray:
+        """Pools a dense flow field into the region features.
+
+        Args:
+            flow: (H, W, 2) flow in pixels per frame.
+
+        Returns:
+            (feature_dim,) float32 vector.
+        """
+        height, width = flow.shape[:2]
+        self._prepare_geometry(height, width)
+        fps = self.config.fps
+        u, v = flow[..., 0], flow[..., 1]
+        divergence = np.gradient(u, axis=1) + np.gradient(v, axis=0)
+        radial = (self._rx * u + self._ry * v) * self._radial_weight
+        out = np.empty((self.config.grid_rows, self.config.grid_cols, 4), dtype=np.float32)
+        for i in range(self.config.grid_rows):
+            r0, r1 = self._row_edges[i], self._row_edges[i + 1]
+            for j in range(self.config.grid_cols):
+                c0, c1 = self._col_edges[j], self._col_edges[j + 1]
+                out[i, j, 0] = u[r0:r1, c0:c1].mean() * fps / width
+                out[i, j, 1] = v[r0:r1, c0:c1].mean() * fps / width
+                out[i, j, 2] = divergence[r0:r1, c0:c1].mean() * fps
+                weights = self._radial_weight[r0:r1, c0:c1] > 0
+                out[i, j, 3] = radial[r0:r1, c0:c1].sum() / max(int(weights.sum()), 1) * fps
+        clip = self.config.clip
+        return np.clip(out.reshape(-1), -clip, clip)
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        """Consumes the next frame and returns the motion features since the previous one.
+
+        Args:
+            frame: RGB frame (HWC uint8, CHW uint8, or CHW float in [0, 1]) or a grey image.
+
+        Returns:
+            (feature_dim,) float32 features (zeros for the first frame of a stream).
+        """
+        gray = to_gray(frame)
+        if self._prev is None or self._prev.shape != gray.shape:
+            self._prev = gray
+            self.last_flow = None
+            return np.zeros(self.feature_dim, dtype=np.float32)
+        flow = self._flow(self._prev, gray)
+        self._prev = gray
+        self.last_flow = flow
+        return self.features_from_flow(flow)
