@@ -1,7 +1,8 @@
 """Write result tables (lists of row dicts or DataFrames) as Markdown and CSV.
 
 Both formats use the same number format: floats with a fixed number of decimals (per table
-or per column), integers as integers, booleans as ``yes`` / ``no``. Missing values (NaN,
+or per column; known count columns such as ``episodes`` as integers, see
+:data:`COLUMN_DIGITS`), integers as integers, booleans as ``yes`` / ``no``. Missing values (NaN,
 None) are written as an empty CSV cell and as ``–`` in Markdown.
 """
 
@@ -22,6 +23,24 @@ Digits = int | Mapping[str, int]
 DEFAULT_DIGITS = 2
 MARKDOWN_MISSING = "–"
 
+COLUMN_DIGITS: dict[str, int] = {
+    "episodes": 0,
+    "seed": 0,
+    "steering_reversals": 0,
+    "response_events": 0,
+    "response_events_unanswered": 0,
+    "faults": 0,
+    "faults_unrecovered": 0,
+    "labelled_steps": 0,
+    "value_rmse": 3,
+    "value_mae": 3,
+    "distance_km": 3,
+    "p_value": 4,
+    "p_adj": 4,
+}
+"""Built-in decimals for known columns (counts as integers, normalised errors and p-values
+with more places); an explicit per-column ``digits`` mapping overrides these."""
+
 
 def rows_to_frame(rows: Rows, columns: Sequence[str] | None = None) -> pd.DataFrame:
     """A DataFrame from row dicts (or a DataFrame), with ``columns`` selected in that order.
@@ -39,8 +58,8 @@ def rows_to_frame(rows: Rows, columns: Sequence[str] | None = None) -> pd.DataFr
 
 def _digits_for(column: str, digits: Digits) -> int:
     if isinstance(digits, Mapping):
-        return int(digits.get(column, DEFAULT_DIGITS))
-    return int(digits)
+        return int(digits.get(column, COLUMN_DIGITS.get(column, DEFAULT_DIGITS)))
+    return int(COLUMN_DIGITS.get(column, digits))
 
 
 def format_value(value: Any, digits: int = DEFAULT_DIGITS, missing: str = "") -> str:
@@ -113,7 +132,8 @@ def write_table(
         rows: Row dicts or a DataFrame.
         path: Output path stem, e.g. ``run/tables/table2``.
         columns: Columns to write, in order (default: all).
-        digits: Decimals for floats, one number or ``{column: digits}`` (others use 2).
+        digits: Decimals for floats, one number or ``{column: digits}`` (others use
+            :data:`COLUMN_DIGITS`, then 2).
         title: Optional Markdown heading written above the table.
 
     Returns:
