@@ -363,3 +363,12 @@ def test_policy_equal_to_expert_is_perfect(make_trace, actions):
     result = aggregate_metrics([make_trace(action=actions, expert_action=actions)])
     assert result["accuracy"] == 100.0 and result["macro_recall"] == 100.0
     assert suite_confusion_matrix([make_trace(action=actions, expert_action=actions)]).sum() == len(actions)
+
+
+def test_episode_rows(make_trace):
+    from visnav.eval.metrics import EPISODE_ID_KEYS, episode_rows
+
+    rows = episode_rows([make_trace(seed=3, scenario_id="curve-7"), failed(make_trace, "vehicle")])
+    assert tuple(rows[0])[: len(EPISODE_ID_KEYS)] == EPISODE_ID_KEYS
+    assert rows[0]["seed"] == 3 and rows[0]["scenario_id"] == "curve-7" and rows[0]["nsr"] == 100.0
+    assert rows[1]["nsr"] == 0.0 and rows[1]["collisions_per_km"] == pytest.approx(25.0)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.signal import lfilter
 
 from visnav.eval.records import (
     BRAKE,
@@ -404,12 +405,10 @@ def macro_recall_from_confusion(matrix: np.ndarray) -> float:
 def discounted_returns(rewards: np.ndarray, gamma: float = 0.99) -> np.ndarray:
     """Realised discounted return ``G_t = r_t + γ·G_{t+1}`` within one episode (no bootstrap)."""
     rewards = np.asarray(rewards, dtype=np.float64)
-    returns = np.empty_like(rewards)
-    running = 0.0
-    for t in range(rewards.size - 1, -1, -1):
-        running = rewards[t] + gamma * running
-        returns[t] = running
-    return returns
+    if rewards.size == 0:
+        return rewards.copy()
+    # Reverse-time first-order IIR filter: y[n] = x[n] + γ·y[n-1].
+    return lfilter([1.0], [1.0, -gamma], rewards[::-1])[::-1].copy()
 
 
 @dataclass(frozen=True)
@@ -648,3 +647,18 @@ def seed_scores(
                 table[i, j] = aggregate_metrics(cells[cell_key], config)[metric]
         out[group] = table
     return out
+
+
+EPISODE_ID_KEYS: tuple[str, ...] = ("algo", "seed", "suite", "split", "scenario_id")
+
+
+def episode_rows(
+    traces: Iterable[EpisodeTrace], config: MetricConfig = DEFAULT_CONFIG
+) -> list[dict[str, Any]]:
+    """One row per episode: its identifiers (:data:`EPISODE_ID_KEYS`) and :func:`episode_metrics`."""
+    rows = []
+    for trace in traces:
+        row: dict[str, Any] = {key: getattr(trace, key) for key in EPISODE_ID_KEYS}
+        row.update(episode_metrics(trace, config))
+        rows.append(row)
+    return rows

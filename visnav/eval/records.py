@@ -110,7 +110,7 @@ def _int_array(values: Any, name: str) -> np.ndarray:
     return raw.astype(np.int64).reshape(-1)
 
 
-@dataclass
+@dataclass(eq=False)
 class EpisodeTrace:
     """Everything recorded about one evaluation episode.
 
