@@ -629,7 +629,8 @@ def seed_scores(
 
     Raises:
         KeyError: For an unknown metric.
-        ValueError: If some group lacks a (seed, task) cell that another has.
+        ValueError: If a group lacks a (seed, task) cell, i.e. one of its seeds was not
+            evaluated on one of its tasks.
     """
     if metric not in AGGREGATE_KEYS:
         raise KeyError(f"unknown metric {metric!r}; choose from {AGGREGATE_KEYS}")
