@@ -38,6 +38,7 @@ class ObservationLayout:
     vector_dim: int
     image_hw: tuple[int, int] | None
     keys: tuple[str, ...]
+    vector_sizes: tuple[int, ...] = ()
 
     @property
     def image_shape(self) -> tuple[int, int, int] | None:
@@ -59,6 +60,7 @@ class ObservationLayout:
         images: list[ImageEntry] = []
         vector_keys: list[str] = []
         vector_dim = 0
+        vector_sizes: list[int] = []
         image_hw: tuple[int, int] | None = None
         for key, sub in entries.items():
             if not isinstance(sub, spaces.Box):
@@ -80,7 +82,10 @@ class ObservationLayout:
             else:
                 vector_keys.append(key)
                 vector_dim += math.prod(sub.shape)
-        return ObservationLayout(tuple(images), tuple(vector_keys), vector_dim, image_hw, tuple(entries))
+                vector_sizes.append(math.prod(sub.shape))
+        return ObservationLayout(
+            tuple(images), tuple(vector_keys), vector_dim, image_hw, tuple(entries), tuple(vector_sizes)
+        )
 
     def image(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         """The (B, C, H, W) float image stack of a batched observation."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import torch
@@ -54,9 +55,7 @@ class VisnavFeaturesExtractor(BaseFeaturesExtractor):
                     entry.key, entry.channels, entry.channels_last, entry.scale_uint8 and not sb3_scaled
                 )
             )
-        layout = ObservationLayout(
-            tuple(fixed), layout.vector_keys, layout.vector_dim, layout.image_hw, layout.keys
-        )
+        layout = replace(layout, images=tuple(fixed))
         if layout.image_shape is None:
             total = feature_dim
         else:

@@ -38,7 +38,7 @@ class PreprocessConfig:
     median_denoise: bool = True
     median_ksize: int = 3
     clahe: bool = True
-    clahe_clip_limit: float = 2.0
+    clahe_clip_limit: float = 3.0
     clahe_tile_px: int = 16
     depth_fill: bool = True
     depth_fill_method: Literal["inpaint", "nearest"] = "nearest"

@@ -1,0 +1,84 @@
+"""The Gymnasium wrapper: spaces match the observations it produces, state is per episode."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from visnav.perception import FlowConfig, PerceptionWrapper
+from visnav.sim.camera import CameraConfig
+
+
+class FakeVisnavEnv(gym.Env):
+    """Emits random frames in visnav's raw observation format (the real env lives elsewhere)."""
+
+    def __init__(self, height: int = 64, width: int = 64) -> None:
+        self.camera = CameraConfig(width=width, height=height, k1=-0.15)
+        self.observation_space = spaces.Dict(
+            {
+                "rgb": spaces.Box(0, 255, (3, height, width), np.uint8),
+                "depth": spaces.Box(0, 255, (1, height, width), np.uint8),
+                "state": spaces.Box(-np.inf, np.inf, (8,), np.float32),
+            }
+        )
+        self.action_space = spaces.Discrete(6)
+        self._t = 0
+
+    def _obs(self):
+        return self.observation_space.sample()
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.observation_space.seed(seed)
+        self._t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self._t += 1
+        return self._obs(), 0.0, False, self._t >= 5, {}
+
+
+def test_wrapper_spaces_contain_observations_with_all_options():
+    env = PerceptionWrapper(FakeVisnavEnv(), flow=True, history=3)
+    space = env.observation_space
+    assert env.pipeline.preprocessor._undistorter is not None  # camera found on the env
+    assert space["rgb"].dtype == np.float32 and space["rgb"].shape == (3, 64, 64)
+    assert space["flow"].shape == (FlowConfig().feature_dim,)
+    assert space["rgb_history"].shape == (9, 64, 64) and space["depth_history"].shape == (3, 64, 64)
+    obs, _ = env.reset(seed=0)
+    assert space.contains(obs)
+    for _ in range(3):
+        obs, *_ = env.step(0)
+        assert space.contains(obs)
+    assert set(obs) == {"rgb", "depth", "state", "flow", "rgb_history", "depth_history"}
+
+
+def test_history_restarts_at_reset_and_is_ordered_oldest_first():
+    env = PerceptionWrapper(FakeVisnavEnv(), history=2)
+    first, _ = env.reset(seed=1)
+    np.testing.assert_array_equal(first["rgb_history"][:3], first["rgb_history"][3:])
+    second, *_ = env.step(0)
+    np.testing.assert_array_equal(second["rgb_history"][:3], first["rgb"])
+    np.testing.assert_array_equal(second["rgb_history"][3:], second["rgb"])
+    again, _ = env.reset(seed=2)
+    np.testing.assert_array_equal(again["rgb_history"][:3], again["rgb"])
+
+
+def test_flow_is_zero_on_the_first_frame_of_each_episode():
+    env = PerceptionWrapper(FakeVisnavEnv(), flow=True)
+    obs, _ = env.reset(seed=0)
+    assert np.all(obs["flow"] == 0)
+    obs, *_ = env.step(0)
+    assert np.any(obs["flow"] != 0)
+    obs, _ = env.reset(seed=0)
+    assert np.all(obs["flow"] == 0)
+
+
+# The checker warns about wrapped envs and the state's infinite bounds (the fake env's, by design).
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_default_wrapper_passes_gymnasium_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(PerceptionWrapper(FakeVisnavEnv()), skip_render_check=True)
