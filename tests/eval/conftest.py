@@ -1,31 +1,17 @@
 """Shared fixtures for the evaluation-layer tests (no simulator needed).
 
-``import visnav`` registers the environments, which needs ``visnav.envs.registration``. The
-metric layer does not depend on the simulator, so while that module does not exist yet (it is
-written in parallel), a no-op stand-in is installed for these tests only.
+The metric layer works on recorded traces, so these tests never start the simulator.
 """
 
 from __future__ import annotations
 
-import sys
-import types
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pytest
 
-try:
-    import visnav  # noqa: F401
-except ModuleNotFoundError as exc:  # pragma: no cover - only before the envs package lands
-    if exc.name != "visnav.envs.registration":
-        raise
-    stub = types.ModuleType("visnav.envs.registration")
-    stub.register_envs = lambda: None  # type: ignore[attr-defined]
-    sys.modules["visnav.envs.registration"] = stub
-    import visnav  # noqa: F401
-
-from visnav.eval.records import EpisodeTrace  # noqa: E402
+from visnav.eval.records import EpisodeTrace
 
 
 def build_trace(n_steps: int = 10, dt: float = 0.1, **overrides: Any) -> EpisodeTrace:

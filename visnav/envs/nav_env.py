@@ -1,0 +1,183 @@
+"""The visnav Gymnasium environment: first-person RGB-D navigation along a reference route."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from visnav.envs.action import ACTION_PARTS
+from visnav.envs.config import EnvConfig, env_config_from_kwargs
+from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource
+from visnav.sim import kernels as K
+from visnav.sim import world as W
+from visnav.sim.kernels import STATE_CLIP, TERM_NAMES
+from visnav.sim.noise import apply_noise
+from visnav.sim.simulator import BatchSimulator
+from visnav.sim.topdown import top_down
+
+COLLISION_KINDS = (*W.KIND_NAMES, "kerb")
+
+
+def observation_space(cfg: EnvConfig) -> spaces.Dict:
+    """The Dict observation space of an environment config."""
+    h, w = cfg.camera.height, cfg.camera.width
+    parts = {
+        "rgb": spaces.Box(0, 255, shape=(3, h, w), dtype=np.uint8),
+        "depth": spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
+        "state": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(8,), dtype=np.float32),
+    }
+    return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
+
+
+def make_source(cfg: EnvConfig) -> ScenarioSource:
+    if cfg.layout == "suite":
+        from visnav.envs.suite_source import SuiteSource
+
+        return SuiteSource(cfg)
+    return LayoutSource(cfg)
+
+
+def step_info(quant: np.ndarray, terms: np.ndarray, robot: np.ndarray) -> dict[str, Any]:
+    """The ``info`` dict of one instance after a step (Python scalars only)."""
+    kind = int(quant[K.Q_COLLISION_KIND])
+    success = bool(quant[K.Q_SUCCESS])
+    return {
+        "is_success": success,
+        "success": success,
+        "collision": bool(quant[K.Q_COLLISION]),
+        "collision_kind": COLLISION_KINDS[kind] if quant[K.Q_COLLISION] and kind >= 0 else None,
+        "battery_out": bool(quant[K.Q_BATTERY_OUT]),
+        "timeout": bool(quant[K.Q_TIMEOUT]),
+        "cte": float(quant[K.Q_CTE]),
+        "route_completion": float(min(1.0, max(0.0, quant[K.Q_PROGRESS]))),
+        "route_progress": float(quant[K.Q_S]),
+        "clearance": float(quant[K.Q_CLEARANCE]),
+        "obstacle_clearance": float(quant[K.Q_OBS_CLEARANCE]),
+        "speed": float(quant[K.Q_SPEED]),
+        "yaw_rate": float(quant[K.Q_YAW_RATE]),
+        "heading_error": float(quant[K.Q_HEADING_ERR]),
+        "goal_distance": float(quant[K.Q_GOAL_DIST]),
+        "battery": float(robot[K.R_BATT]),
+        "sim_time": float(robot[K.R_T]),
+        "pose": (float(robot[K.R_X]), float(robot[K.R_Y]), float(robot[K.R_YAW])),
+        "reward_terms": {name: float(terms[k]) for k, name in enumerate(TERM_NAMES)},
+    }
+
+
+class VisNavEnv(gym.Env):
+    """First-person RGB-D navigation of a differential-drive robot (SPEC §2).
+
+    Observations: ``Dict(rgb=uint8 (3,H,W), depth=uint8 (1,H,W), state=float32 (8,))``;
+    depth is metres scaled to 0–255 over the camera range. Actions: ``Discrete(6)`` by default
+    (``action_mode="continuous"`` or ``"interpolation"`` for Box actions). Each ``reset``
+    draws a new scenario instance from the environment's seeded RNG.
+
+    Args:
+        layout: ``straight | curve | dense | urban | suite``.
+        render_mode: ``None`` or ``"rgb_array"`` (camera view beside the top-down map).
+        config: a ready :class:`EnvConfig` (then no other kwargs).
+        **kwargs: flat config fields, e.g. ``width=160, height=120, weather="fog"``; see
+            :func:`visnav.envs.config.env_config_from_kwargs`.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
+
+    def __init__(self, layout: str = "straight", render_mode: str | None = None,
+                 config: EnvConfig | None = None, **kwargs: Any) -> None:
+        if config is not None and kwargs:
+            raise ValueError("pass either config= or keyword options, not both")
+        self.cfg = config if config is not None else env_config_from_kwargs(layout, kwargs)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} not in {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.sim = BatchSimulator(1, self.cfg.camera, self.cfg.robot, self.cfg.reward.vector())
+        self._actions = ACTION_PARTS[self.cfg.action.mode](self.cfg.action, self.cfg.robot, 1)
+        self.action_space = self._actions.space
+        self.observation_space = observation_space(self.cfg)
+        self._source = make_source(self.cfg)
+        self._keys = self.cfg.observation_keys
+        self._noisy = self.cfg.noise.enabled
+        self.instance: Instance | None = None
+        self._trail: list[tuple[float, float]] = []
+        self._last_rgb: np.ndarray | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.instance = self._source.draw(self.np_random)
+        self.sim.set_conditions(0, self.instance.weather, self.instance.lighting)
+        self.sim.load_world(0, self.instance.world)
+        self.sim.reset_instance(0)
+        self._actions.reset(0)
+        self._trail = [(float(self.sim.robot[0, K.R_X]), float(self.sim.robot[0, K.R_Y]))]
+        info = step_info(self.sim.quant[0], self.sim.terms[0], self.sim.robot[0])
+        info["scenario"] = self.scenario_info()
+        return self._observation(), info
+
+    def step(self, action):
+        if self.instance is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        wheels = self._actions.wheels(np.asarray(action)[None])
+        self.sim.step(wheels)
+        q = self.sim.quant[0]
+        terms = self.sim.terms[0]
+        reward = float(terms.sum())
+        terminated = bool(q[K.Q_SUCCESS] or q[K.Q_COLLISION] or q[K.Q_BATTERY_OUT])
+        truncated = bool(q[K.Q_TIMEOUT])
+        if self.render_mode is not None:
+            self._trail.append((float(self.sim.robot[0, K.R_X]), float(self.sim.robot[0, K.R_Y])))
+        return self._observation(), reward, terminated, truncated, step_info(q, terms, self.sim.robot[0])
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        rgb = self.sim.rgb[0]
+        depth = self.sim.depth[0]
+        if self._noisy:
+            rgb, depth = apply_noise(rgb, depth, self.cfg.noise, self.np_random, self.cfg.camera.depth_range)
+        else:
+            rgb, depth = rgb.copy(), depth.copy()
+        self._last_rgb = rgb
+        obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[0].copy()}
+        return {k: obs[k] for k in self._keys}
+
+    def scenario_info(self) -> dict[str, Any]:
+        """Description of the current instance (layout, seed, route length, conditions)."""
+        inst = self.instance
+        if inst is None:
+            return {}
+        return {
+            "id": inst.instance_id,
+            "layout_kind": inst.spec.layout_kind,
+            "seed": inst.spec.seed,
+            "obstacle_type": inst.spec.obstacle_type,
+            "n_dynamic": inst.spec.n_dynamic,
+            "route_length": inst.world.route_length,
+            "max_steps": int(self.sim.max_steps[0]),
+        }
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None or self.instance is None:
+            return None
+        return side_by_side(self.camera_image(), self.map_image())
+
+    def camera_image(self) -> np.ndarray:
+        """The current camera frame (after noise) as (H, W, 3) uint8."""
+        rgb = self._last_rgb if self._last_rgb is not None else self.sim.rgb[0]
+        return np.ascontiguousarray(rgb.transpose(1, 2, 0))
+
+    def map_image(self, size: int = 256, window: float | None = 24.0) -> np.ndarray:
+        r = self.sim.robot[0]
+        trail = np.asarray(self._trail) if len(self._trail) > 1 else None
+        return top_down(self.instance.world, self.sim.worlds.obstacles[0, : self.sim.worlds.obs_n[0]],
+                        (r[K.R_X], r[K.R_Y], r[K.R_YAW]), size=size, window=window, trail=trail)
+
+
+def side_by_side(camera: np.ndarray, top: np.ndarray) -> np.ndarray:
+    """Camera view scaled to the map's height (nearest neighbour) beside the map."""
+    import cv2
+
+    h = top.shape[0]
+    scale = h / camera.shape[0]
+    cam = cv2.resize(camera, (int(round(camera.shape[1] * scale)), h), interpolation=cv2.INTER_NEAREST)
+    return np.concatenate([cam, top], axis=1)

@@ -1,0 +1,99 @@
+"""Where an environment's scenario instances come from: procedural layouts or the suite."""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Protocol
+
+import numpy as np
+
+from visnav.envs.config import EnvConfig
+from visnav.sim.conditions import LIGHTING_PRESETS, WEATHER_PRESETS, LightingParameters, WeatherParameters
+from visnav.sim.scenarios import ScenarioSpec, generate
+from visnav.sim.world import World
+
+STATIC_TYPES = ("box", "cone", "barrier", "wall", "parked_vehicle")
+
+
+class Instance:
+    """A scenario instance with its conditions.
+
+    Attributes:
+        spec: the scenario parameters.
+        world: the generated world.
+        weather: weather parameters.
+        lighting: lighting parameters.
+        instance_id: suite id, or ``None`` for procedurally drawn instances.
+    """
+
+    def __init__(self, spec: ScenarioSpec, world: World, weather: WeatherParameters,
+                 lighting: LightingParameters, instance_id: str | None = None) -> None:
+        self.spec = spec
+        self.world = world
+        self.weather = weather
+        self.lighting = lighting
+        self.instance_id = instance_id
+
+
+class ScenarioSource(Protocol):
+    def draw(self, rng: np.random.Generator) -> Instance:
+        """Draw the next instance using ``rng``."""
+        ...
+
+
+class _WorldCache:
+    """Small LRU of generated worlds, so repeated instances (suite, fixed seeds) skip generation."""
+
+    def __init__(self, capacity: int = 64) -> None:
+        self.capacity = capacity
+        self._items: OrderedDict[ScenarioSpec, World] = OrderedDict()
+
+    def get(self, spec: ScenarioSpec) -> World:
+        world = self._items.get(spec)
+        if world is None:
+            world = generate(spec)
+            self._items[spec] = world
+            if len(self._items) > self.capacity:
+                self._items.popitem(last=False)
+        else:
+            self._items.move_to_end(spec)
+        return world
+
+
+WORLD_CACHE = _WorldCache()
+
+
+class LayoutSource:
+    """Procedural instances of one layout kind; every unset scenario parameter is drawn from
+    the environment's RNG, so ``reset(seed=s)`` reproduces the instance."""
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        self.cfg = cfg
+
+    def draw(self, rng: np.random.Generator) -> Instance:
+        cfg = self.cfg
+        o = cfg.scenario
+        kind = cfg.layout
+        seed = int(rng.integers(0, 2**31 - 1))
+        s_bend = o.s_bend if o.s_bend is not None else bool(kind == "curve" and rng.random() < 0.4)
+        if o.obstacle_type is not None:
+            obstacle_type = o.obstacle_type
+        elif kind == "dense":
+            obstacle_type = STATIC_TYPES[int(rng.integers(len(STATIC_TYPES)))]
+        else:
+            obstacle_type = "none"
+        lighting_name = cfg.lighting if isinstance(cfg.lighting, str) else None
+        tunnel = o.tunnel if o.tunnel is not None else lighting_name == "tunnel"
+        spec = ScenarioSpec(
+            layout_kind=kind, seed=seed, route_length=o.route_length, curve_radius=o.curve_radius, s_bend=s_bend,
+            obstacle_type=obstacle_type, n_static=o.n_static, n_dynamic=o.n_dynamic or 0, tunnel=tunnel,
+        )
+        world = WORLD_CACHE.get(spec)
+        return Instance(spec, world, cfg.weather_parameters, cfg.lighting_parameters)
+
+
+def conditions(weather: str | WeatherParameters, lighting: str | LightingParameters
+               ) -> tuple[WeatherParameters, LightingParameters]:
+    w = WEATHER_PRESETS[weather] if isinstance(weather, str) else weather
+    li = LIGHTING_PRESETS[lighting] if isinstance(lighting, str) else lighting
+    return w, li
