@@ -13,6 +13,17 @@ from gymnasium import spaces
 #: key used when the observation is a bare Box rather than a Dict
 SINGLE_KEY = "obs"
 
+#: visnav's keys come first, in this order, whatever order the Dict space keeps (Gymnasium sorts
+#: the keys of a plain dict): the image stack is always RGB then depth, and the ONNX inputs are
+#: ``rgb, depth, state, ...``.
+CANONICAL_ORDER = ("rgb", "depth", "state", "flow", "rgb_history", "depth_history")
+
+
+def ordered_keys(keys: list[str]) -> list[str]:
+    """``keys`` with visnav's known keys first (canonical order), the rest in their given order."""
+    known = [k for k in CANONICAL_ORDER if k in keys]
+    return known + [k for k in keys if k not in CANONICAL_ORDER]
+
 
 @dataclass(frozen=True)
 class ImageEntry:
@@ -57,6 +68,7 @@ class ObservationLayout:
                 upstream (SB3 with ``normalize_images=True``) already did.
         """
         entries = dict(space.spaces) if isinstance(space, spaces.Dict) else {SINGLE_KEY: space}
+        entries = {k: entries[k] for k in ordered_keys(list(entries))}
         images: list[ImageEntry] = []
         vector_keys: list[str] = []
         vector_dim = 0
