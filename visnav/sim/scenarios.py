@@ -466,8 +466,10 @@ def _rasterise(b: _Builder, path: np.ndarray) -> tuple[np.ndarray, tuple[float, 
         return max(1, int(round(metres / cell)))
 
     def poly(points: np.ndarray, value: int, width_m: float) -> None:
-        cv2.polylines(img, [_to_px(points, origin, cell, shift)], False, int(value), thick(width_m),
-                      lineType=cv2.LINE_8, shift=shift)
+        # thick lines put a round cap on every vertex: simplify first (1 cm tolerance)
+        simple = cv2.approxPolyDP(np.ascontiguousarray(points[:, :2], dtype=np.float32), 0.01, False)
+        cv2.polylines(img, [_to_px(simple.reshape(-1, 2), origin, cell, shift)], False, int(value),
+                      thick(width_m), lineType=cv2.LINE_8, shift=shift)
 
     for road in b.roads:
         poly(road, W.MAT_SIDEWALK, 2 * (hw + KERB_WIDTH + SIDEWALK_WIDTH))
@@ -478,13 +480,13 @@ def _rasterise(b: _Builder, path: np.ndarray) -> tuple[np.ndarray, tuple[float, 
     for road in b.roads:
         for side in (-1.0, 1.0):
             poly(offset_polyline(road, side * (hw - 0.1)), W.MAT_EDGE_LINE, LINE_WIDTH)
-        # dashed centre line: 1 m on, 1 m off
-        n_dash = int(road[-1, 3] // 2.0)
+        # dashed centre line: 1 m on, 1 m off, drawn in one call
         step = int(round(1.0 / W.PATH_DS))
-        for k in range(n_dash):
-            seg = road[2 * k * step : 2 * k * step + step + 1]
-            if len(seg) >= 2:
-                poly(seg, W.MAT_CENTRE_LINE, LINE_WIDTH * 1.2)
+        dashes = [_to_px(road[k : k + step + 1 : step // 2], origin, cell, shift)
+                  for k in range(0, len(road) - step, 2 * step)]
+        if dashes:
+            cv2.polylines(img, dashes, False, int(W.MAT_CENTRE_LINE), thick(LINE_WIDTH * 1.2),
+                          lineType=cv2.LINE_8, shift=shift)
     if b.intersection is not None:
         # clear the lines inside the junction box
         x, y = b.intersection
@@ -551,6 +553,7 @@ def _chequer(img, origin, cell, gx, gy, gh, hw, shift) -> None:
 
 DRIVABLE_MATERIALS = (W.MAT_ASPHALT, W.MAT_CENTRE_LINE, W.MAT_EDGE_LINE, W.MAT_GOAL_A, W.MAT_GOAL_B,
                       W.MAT_CROSSWALK, W.MAT_PARKING_LINE, W.MAT_START)
+_DRIVABLE_LUT = np.isin(np.arange(256) & W.MAT_MASK, DRIVABLE_MATERIALS).astype(np.uint8)
 
 
 def free_space(world: W.World, robot_radius: float = 0.25, obstacle_clearance: float = 0.52,
@@ -568,11 +571,9 @@ def free_space(world: W.World, robot_radius: float = 0.25, obstacle_clearance: f
         ``(free, origin, cell)``: boolean grid (rows = y), its world origin and cell size.
     """
     scale = world.cell / cell
-    mat = world.raster & W.MAT_MASK
-    drivable = np.isin(mat, DRIVABLE_MATERIALS).astype(np.uint8)
-    h = max(1, int(round(drivable.shape[0] * scale)))
-    w = max(1, int(round(drivable.shape[1] * scale)))
-    drivable = cv2.resize(drivable, (w, h), interpolation=cv2.INTER_NEAREST)
+    h = max(1, int(round(world.raster.shape[0] * scale)))
+    w = max(1, int(round(world.raster.shape[1] * scale)))
+    drivable = cv2.LUT(cv2.resize(world.raster, (w, h), interpolation=cv2.INTER_NEAREST), _DRIVABLE_LUT)
     kerb_dist = cv2.distanceTransform(drivable, cv2.DIST_L2, 5) * cell
     obstacle_mask = np.ones((h, w), dtype=np.uint8)
     shift = 3

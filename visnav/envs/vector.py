@@ -1,0 +1,146 @@
+"""Native batched vector env: N instances stepped and rendered in one compiled call.
+
+The EnvPool idea without threads or subprocesses: no pickling, no per-instance Python in the
+hot loop. Follows Gymnasium's ``VectorEnv`` API with same-step autoreset: when an instance
+ends, the returned observation is already the first one of its next episode, and the last
+observation and info of the finished episode are in ``info["final_obs"]`` /
+``info["final_info"]`` (masked by ``info["_final_obs"]``), so learners can bootstrap on
+truncation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from visnav.envs.action import ACTION_PARTS
+from visnav.envs.config import EnvConfig, env_config_from_kwargs
+from visnav.envs.nav_env import make_source, observation_space, step_info
+from visnav.sim import kernels as K
+from visnav.sim.noise import apply_noise
+from visnav.sim.simulator import BatchSimulator
+
+# Per-step info arrays of the vector env (name → quantity column).
+_VECTOR_INFO = {
+    "cte": K.Q_CTE,
+    "speed": K.Q_SPEED,
+    "clearance": K.Q_CLEARANCE,
+    "route_completion": K.Q_PROGRESS,
+}
+
+
+class VisNavVectorEnv(VectorEnv):
+    """N visnav instances in one batch.
+
+    Args:
+        num_envs: number of instances.
+        layout: ``straight | curve | dense | urban | suite``.
+        config: a ready :class:`EnvConfig` (then no other kwargs).
+        render_mode: ``None`` or ``"rgb_array"`` (instance 0's camera beside its map).
+        **kwargs: flat config fields as for :class:`~visnav.envs.nav_env.VisNavEnv`.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 15, "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int, layout: str = "straight", config: EnvConfig | None = None,
+                 render_mode: str | None = None, **kwargs: Any) -> None:
+        if num_envs < 1:
+            raise ValueError("num_envs must be at least 1")
+        if config is not None and kwargs:
+            raise ValueError("pass either config= or keyword options, not both")
+        self.cfg = config if config is not None else env_config_from_kwargs(layout, kwargs)
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self.sim = BatchSimulator(num_envs, self.cfg.camera, self.cfg.robot, self.cfg.reward.vector())
+        self._actions = ACTION_PARTS[self.cfg.action.mode](self.cfg.action, self.cfg.robot, num_envs)
+        self.single_action_space = self._actions.space
+        self.single_observation_space = observation_space(self.cfg)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self._source = make_source(self.cfg)
+        self._rngs = [np.random.default_rng(i) for i in range(num_envs)]
+        self._noise_rng = np.random.default_rng(0)
+        self._keys = self.cfg.observation_keys
+        self.instances: list = [None] * num_envs
+        self.episode_returns = np.zeros(num_envs)
+        self.episode_lengths = np.zeros(num_envs, dtype=np.int64)
+
+    def _start_episode(self, i: int) -> None:
+        inst = self._source.draw(self._rngs[i])
+        self.instances[i] = inst
+        self.sim.set_conditions(i, inst.weather, inst.lighting)
+        self.sim.load_world(i, inst.world)
+        self.sim.reset_instance(i)
+        self._actions.reset(i)
+        self.episode_returns[i] = 0.0
+        self.episode_lengths[i] = 0
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            seeds = list(seed) if isinstance(seed, (list, tuple)) else [seed + i for i in range(self.num_envs)]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+            self._noise_rng = seeding.np_random(seeds[0] + 7919)[0]
+        for i in range(self.num_envs):
+            self._start_episode(i)
+        return self._observation(), {}
+
+    def step(self, actions):
+        wheels = self._actions.wheels(np.asarray(actions))
+        self.sim.step(wheels)
+        q = self.sim.quant
+        rewards = self.sim.terms.sum(axis=1)
+        terminated = (q[:, K.Q_SUCCESS] + q[:, K.Q_COLLISION] + q[:, K.Q_BATTERY_OUT]) > 0
+        truncated = q[:, K.Q_TIMEOUT] > 0
+        self.episode_returns += rewards
+        self.episode_lengths += 1
+        info: dict[str, Any] = {name: q[:, col].copy() for name, col in _VECTOR_INFO.items()}
+        info["success"] = q[:, K.Q_SUCCESS] > 0
+        info["collision"] = q[:, K.Q_COLLISION] > 0
+        done = terminated | truncated
+        obs = self._observation()
+        if done.any():
+            final_obs = np.empty(self.num_envs, dtype=object)
+            final_info = np.empty(self.num_envs, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = {k: v[i].copy() for k, v in obs.items()}
+                fi = step_info(q[i], self.sim.terms[i], self.sim.robot[i])
+                fi["episode"] = {"r": float(self.episode_returns[i]), "l": int(self.episode_lengths[i])}
+                final_info[i] = fi
+                self._start_episode(i)
+            fresh = self._observation(np.flatnonzero(done))
+            for k in obs:
+                obs[k][done] = fresh[k]
+            info["final_obs"] = final_obs
+            info["_final_obs"] = done.copy()
+            info["final_info"] = final_info
+            info["_final_info"] = done.copy()
+        return obs, rewards.astype(np.float64), terminated, truncated, info
+
+    def _observation(self, idx: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        sel = slice(None) if idx is None else idx
+        rgb = self.sim.rgb[sel]
+        depth = self.sim.depth[sel]
+        if self.cfg.noise.enabled:
+            rgb, depth = apply_noise(rgb, depth, self.cfg.noise, self._noise_rng, self.cfg.camera.depth_range)
+        else:
+            rgb, depth = rgb.copy(), depth.copy()
+        obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[sel].copy()}
+        return {k: obs[k] for k in self._keys}
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None or self.instances[0] is None:
+            return None
+        from visnav.envs.nav_env import side_by_side
+        from visnav.sim.topdown import top_down
+
+        r = self.sim.robot[0]
+        cam = np.ascontiguousarray(self.sim.rgb[0].transpose(1, 2, 0))
+        top = top_down(self.instances[0].world, self.sim.worlds.obstacles[0, : self.sim.worlds.obs_n[0]],
+                       (r[K.R_X], r[K.R_Y], r[K.R_YAW]))
+        return side_by_side(cam, top)
