@@ -79,6 +79,9 @@ class VisNavEnv(gym.Env):
         layout: ``straight | curve | dense | urban | suite``.
         render_mode: ``None`` or ``"rgb_array"`` (camera view beside the top-down map).
         config: a ready :class:`EnvConfig` (then no other kwargs).
+        source: where instances come from; default: procedural instances of ``layout`` (or
+            the suite). Pass e.g. a :class:`~visnav.envs.scenario_source.FixedSource` to drive
+            a world you built yourself.
         **kwargs: flat config fields, e.g. ``width=160, height=120, weather="fog"``; see
             :func:`visnav.envs.config.env_config_from_kwargs`.
     """
@@ -86,7 +89,7 @@ class VisNavEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
 
     def __init__(self, layout: str = "straight", render_mode: str | None = None,
-                 config: EnvConfig | None = None, **kwargs: Any) -> None:
+                 config: EnvConfig | None = None, source: ScenarioSource | None = None, **kwargs: Any) -> None:
         if config is not None and kwargs:
             raise ValueError("pass either config= or keyword options, not both")
         self.cfg = config if config is not None else env_config_from_kwargs(layout, kwargs)
@@ -97,7 +100,7 @@ class VisNavEnv(gym.Env):
         self._actions = ACTION_PARTS[self.cfg.action.mode](self.cfg.action, self.cfg.robot, 1)
         self.action_space = self._actions.space
         self.observation_space = observation_space(self.cfg)
-        self._source = make_source(self.cfg)
+        self._source = source if source is not None else make_source(self.cfg)
         self._keys = self.cfg.observation_keys
         self._noisy = self.cfg.noise.enabled
         self.instance: Instance | None = None

@@ -92,6 +92,20 @@ class LayoutSource:
         return Instance(spec, world, cfg.weather_parameters, cfg.lighting_parameters)
 
 
+class FixedSource:
+    """Always the same world (e.g. one built by hand), under the given conditions."""
+
+    def __init__(self, world: World, weather: str | WeatherParameters = "sunny",
+                 lighting: str | LightingParameters = "day", spec: ScenarioSpec | None = None) -> None:
+        self.world = world
+        self.weather, self.lighting = conditions(weather, lighting)
+        self.spec = spec or ScenarioSpec(layout_kind=world.meta.get("layout_kind", "straight"),
+                                         seed=int(world.meta.get("seed", 0)))
+
+    def draw(self, rng: np.random.Generator) -> Instance:
+        return Instance(self.spec, self.world, self.weather, self.lighting)
+
+
 def conditions(weather: str | WeatherParameters, lighting: str | LightingParameters
                ) -> tuple[WeatherParameters, LightingParameters]:
     w = WEATHER_PRESETS[weather] if isinstance(weather, str) else weather

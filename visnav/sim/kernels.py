@@ -468,6 +468,7 @@ def step_batch(
         for k in range(TERM_COLS):
             terms[k] = 0.0
         stepping = active[i] == 1
+        step_time = dec_dt
         success = False
         collision = False
         collision_kind = -1
@@ -478,7 +479,9 @@ def step_batch(
             steps = r[R_STEPS] + 1.0
             target_ticks = int(math.floor(steps * ticks_per_dec + 1e-9))
             n_sub = target_ticks - int(r[R_TICKS])
+            ticks_done = 0
             for _ in range(n_sub):
+                ticks_done += 1
                 # wheel-speed first-order lag with an acceleration limit
                 lim = phys[P_ACC] * phys_dt
                 a = phys_dt / phys[P_TAU]
@@ -517,6 +520,7 @@ def step_batch(
                 if collision or success:
                     break
             r[R_STEPS] = steps
+            step_time = ticks_done * phys_dt
             battery_out = (not success) and (not collision) and r[R_BATT] < phys[P_BATT_MIN]
         cte, kerb, obs_c, kind = _measure(i, robot, wb_path, wb_path_n, wb_goal, wb_roads, wb_road_n,
                                           wb_road_hw, wb_obs, wb_obs_n)
@@ -526,9 +530,10 @@ def step_batch(
         speed = r[R_SPEED]
         if stepping:
             # positive per-step terms are paid in proportion to new progress along the route
+            # (relative to v_ref over this step's actual duration: 3 or 4 physics ticks)
             pf = 1.0
             if reward_params[RW_PROGRESS_SCALED] > 0.0:
-                pf = min(1.0, new_progress / (phys[P_VREF] * dec_dt))
+                pf = min(1.0, new_progress / (phys[P_VREF] * step_time))
             acte = abs(cte)
             if acte <= reward_params[RW_PATH_TIGHT]:
                 terms[T_PATH_BONUS] = reward_params[RW_PATH_BONUS] * pf

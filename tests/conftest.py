@@ -1,0 +1,52 @@
+"""Shared test helpers: hand-built worlds on a straight empty road."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+import visnav  # noqa: F401
+from visnav.envs.nav_env import VisNavEnv
+from visnav.envs.scenario_source import FixedSource
+from visnav.sim import world as W
+from visnav.sim.scenarios import ScenarioSpec, generate
+
+
+def obstacle_row(shape: int, x: float, y: float, hl: float, hw: float, yaw: float = 0.0,
+                 kind: int = W.KIND_BOX, height: float = 0.5) -> np.ndarray:
+    row = np.zeros(W.OBS_COLS)
+    row[W.OBS_SHAPE] = shape
+    row[W.OBS_X], row[W.OBS_Y], row[W.OBS_YAW] = x, y, yaw
+    row[W.OBS_HL], row[W.OBS_HW] = hl, hw
+    row[W.OBS_HEIGHT] = height
+    row[W.OBS_KIND] = kind
+    row[W.OBS_R:W.OBS_B + 1] = (0.6, 0.4, 0.2)
+    row[W.OBS_COLLIDES] = 1.0
+    row[W.OBS_ACTIVE] = 1.0
+    return row
+
+
+def straight_world(route_length: float = 30.0, obstacles: list[np.ndarray] | None = None) -> W.World:
+    """A straight empty road along +x, start at the origin heading east; optional obstacles."""
+    world = copy.deepcopy(generate(ScenarioSpec(layout_kind="straight", seed=0, route_length=route_length)))
+    rows = obstacles or []
+    world.obstacles = np.array(rows).reshape(-1, W.OBS_COLS)
+    world.dynamics = np.zeros((len(rows), W.DYN_COLS))
+    return world
+
+
+@pytest.fixture
+def make_world_env():
+    """Factory: an env that always drives the given world."""
+    envs = []
+
+    def factory(world: W.World, **kwargs) -> VisNavEnv:
+        env = VisNavEnv(layout="straight", source=FixedSource(world), **kwargs)
+        envs.append(env)
+        return env
+
+    yield factory
+    for env in envs:
+        env.close()
