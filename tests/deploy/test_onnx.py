@@ -57,3 +57,27 @@ def test_unbatched_observation_and_act(tmp_path):
     with torch.no_grad():
         expected = policy({k: torch.from_numpy(v[None]) for k, v in obs.items()})[0].argmax(-1).numpy()
     np.testing.assert_array_equal(action, expected)
+
+
+def test_onnx_agent_acts_on_raw_observations(tmp_path):
+    from visnav.deploy import OnnxAgent
+    from visnav.perception import PerceptionPipeline, PreprocessConfig
+    from visnav.sim.camera import CameraConfig
+
+    torch.manual_seed(2)
+    policy = build_policy(visnav_observation_space(), spaces.Discrete(6), encoder="paper_cnn").eval()
+    pipeline = PerceptionPipeline(PreprocessConfig(), CameraConfig(k1=-0.1))
+    agent = OnnxAgent(export_onnx(policy, tmp_path / "p.onnx"), pipeline)
+    rng = np.random.default_rng(0)
+    raw = {
+        "rgb": rng.integers(0, 256, (3, 64, 64), dtype=np.uint8),
+        "depth": rng.integers(0, 256, (1, 64, 64), dtype=np.uint8),
+        "state": rng.standard_normal(8).astype(np.float32),
+    }
+    agent.reset()
+    action = agent.act(raw)
+    processed = PerceptionPipeline(PreprocessConfig(), CameraConfig(k1=-0.1))(raw)
+    with torch.no_grad():
+        expected = policy({k: torch.from_numpy(np.asarray(v)[None]) for k, v in processed.items()})[0].argmax(-1)
+    assert action == int(expected)
+    assert 0 <= agent.act(raw, deterministic=False, rng=rng) < 6

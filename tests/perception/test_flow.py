@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 
 from visnav.perception import DenseFlow, FlowConfig, FlowFeatureExtractor
+from visnav.perception.flow import auto_finest_scale
 
 
 def textured(height: int = 96, width: int = 96, seed: int = 0) -> np.ndarray:
@@ -23,14 +24,14 @@ def shift(image: np.ndarray, dx: float, dy: float) -> np.ndarray:
 def test_dis_recovers_a_known_subpixel_shift():
     a = textured()
     b = shift(a, 1.5, -0.75)
-    flow = DenseFlow("medium")(a, b)
-    inner = flow[16:-16, 16:-16]
-    assert abs(np.median(inner[..., 0]) - 1.5) < 0.2
-    assert abs(np.median(inner[..., 1]) + 0.75) < 0.2
+    for dis in (DenseFlow("medium"), DenseFlow(FlowConfig().preset, auto_finest_scale(a.shape[1]))):
+        inner = dis(a, b)[16:-16, 16:-16]
+        assert abs(np.median(inner[..., 0]) - 1.5) < 0.2
+        assert abs(np.median(inner[..., 1]) + 0.75) < 0.2
 
 
 def test_lateral_motion_shows_in_mean_flow_and_not_in_divergence():
-    ext = FlowFeatureExtractor(FlowConfig(preset="medium"))
+    ext = FlowFeatureExtractor()  # the default config, as deployed
     a = textured(64, 64)
     assert np.all(ext(a) == 0)  # first frame: no predecessor
     feats = ext(shift(a, 1.0, 0.0)).reshape(3, 3, 4)
@@ -44,7 +45,7 @@ def test_expansion_gives_positive_divergence_and_inverse_ttc():
     scale = 1.04  # the scene grows 4 % per frame: TTC = 25 frames
     m = cv2.getRotationMatrix2D((31.5, 31.5), 0.0, scale)
     b = cv2.warpAffine(a, m, (64, 64), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    ext = FlowFeatureExtractor(FlowConfig(preset="medium"))
+    ext = FlowFeatureExtractor()
     ext(a)
     feats = ext(b).reshape(3, 3, 4)
     inv_ttc = (scale - 1.0) * 15.0  # 0.6 per second
@@ -59,3 +60,7 @@ def test_reset_forgets_the_previous_frame():
     ext.reset()
     assert np.all(ext(textured(64, 64, seed=9)) == 0)
     assert ext.feature_dim == 36
+
+
+def test_auto_finest_scale():
+    assert [auto_finest_scale(w) for w in (32, 64, 128, 160)] == [0, 1, 2, 2]

@@ -82,9 +82,7 @@ def test_preprocessor_output_format_and_state_passthrough():
 
 
 def test_all_steps_off_is_plain_scaling():
-    cfg = PreprocessConfig(
-        undistort=False, median_denoise=False, clahe=False, depth_fill=False, depth_filter="none"
-    )
+    cfg = PreprocessConfig(undistort=False, median_denoise=False, clahe=False, depth_fill=False, depth_filter="none")
     frame = smooth_frame()
     depth = np.random.default_rng(0).integers(0, 256, (64, 64), dtype=np.uint8)
     out = Preprocessor(cfg)(raw_obs(frame, depth))

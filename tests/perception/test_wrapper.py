@@ -82,3 +82,18 @@ def test_default_wrapper_passes_gymnasium_env_checker():
     from gymnasium.utils.env_checker import check_env
 
     check_env(PerceptionWrapper(FakeVisnavEnv()), skip_render_check=True)
+
+
+def test_wrapper_on_the_real_visnav_env_with_lens_distortion():
+    import visnav  # noqa: F401  (registers the env IDs)
+
+    try:
+        raw_env = gym.make("VisNav-Dense-v0", k1=-0.2)
+    except Exception as exc:  # the env is developed in parallel; its kwargs may differ
+        pytest.skip(f"VisNav-Dense-v0 unavailable: {exc}")
+    env = PerceptionWrapper(raw_env, flow=True, history=2)
+    assert env.pipeline.preprocessor._undistorter is not None
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        assert env.observation_space.contains(obs)
+        obs, *_ = env.step(0)

@@ -70,6 +70,10 @@ class FlowConfig:
         grid_cols: columns of the region grid (3 = left / centre / right).
         fps: frame rate of the stream; converts per-frame quantities to per-second ones.
         preset: DIS preset, ``"ultrafast"``, ``"fast"`` or ``"medium"``.
+        finest_scale: finest pyramid level DIS refines to (0 = full resolution, 1 = half, ...).
+            ``None`` = automatic: the level about 32 px wide (64 px → 1, 128/160 px → 2). OpenCV
+            itself drops the presets' finest scale to 0 on small frames, which made 64×64 flow
+            4× slower than 128×128 for no accuracy that the region features need.
         clip: features are clipped to ``[-clip, clip]`` so that a flow failure (e.g. a sudden
             tunnel brightness change) cannot produce unbounded inputs.
     """
@@ -78,6 +82,7 @@ class FlowConfig:
     grid_cols: int = 3
     fps: float = 15.0
     preset: Literal["ultrafast", "fast", "medium"] = "fast"
+    finest_scale: int | None = None
     clip: float = 10.0
 
     #: features per region: mean flow x, mean flow y, divergence, inverse time-to-contact.

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -24,14 +26,22 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 
+def auto_finest_scale(width: int, target_px: int = 32) -> int:
+    """The pyramid level whose width is closest to ``target_px`` (never below full resolution)."""
+    return max(0, round(math.log2(max(width, 1) / target_px)))
+
+
 class DenseFlow:
     """Dense optical flow with OpenCV's DIS (Dense Inverse Search) method."""
 
-    def __init__(self, preset: str = "fast") -> None:
+    def __init__(self, preset: str = "fast", finest_scale: int | None = None) -> None:
         """Args:
         preset: ``"ultrafast"``, ``"fast"`` or ``"medium"`` (accuracy/speed trade-off).
+        finest_scale: override of the finest pyramid level (0 = full resolution).
         """
         self._dis = cv2.DISOpticalFlow.create(_DIS_PRESETS[preset])
+        if finest_scale is not None:
+            self._dis.setFinestScale(finest_scale)
 
     def __call__(self, prev_gray: np.ndarray, next_gray: np.ndarray) -> np.ndarray:
         """Flow from ``prev_gray`` to ``next_gray``.
@@ -65,10 +75,18 @@ class FlowFeatureExtractor:
         config: grid, frame rate and DIS preset.
         """
         self.config = config or FlowConfig()
-        self._flow = DenseFlow(self.config.preset)
+        self._flows: dict[int, DenseFlow] = {}
         self._prev: np.ndarray | None = None
         self._geometry: tuple[int, int] | None = None
         self.last_flow: np.ndarray | None = None
+
+    def _dense_flow_for(self, width: int) -> DenseFlow:
+        scale = self.config.finest_scale
+        if scale is None:
+            scale = auto_finest_scale(width)
+        if scale not in self._flows:
+            self._flows[scale] = DenseFlow(self.config.preset, scale)
+        return self._flows[scale]
 
     @property
     def feature_dim(self) -> int:
@@ -136,7 +154,7 @@ class FlowFeatureExtractor:
             self._prev = gray
             self.last_flow = None
             return np.zeros(self.feature_dim, dtype=np.float32)
-        flow = self._flow(self._prev, gray)
+        flow = self._dense_flow_for(gray.shape[1])(self._prev, gray)
         self._prev = gray
         self.last_flow = flow
         return self.features_from_flow(flow)

@@ -13,12 +13,11 @@ from visnav.sim.camera import CameraConfig
 
 
 def find_camera(env: gym.Env) -> CameraConfig | None:
-    """The env's camera model, if it exposes one as ``camera`` or ``camera_config``."""
-    for name in ("camera", "camera_config"):
-        cam = getattr(env.unwrapped, name, None)
-        if isinstance(cam, CameraConfig):
-            return cam
-    return None
+    """The env's camera model: ``env.unwrapped.cfg.camera`` (visnav), ``.camera`` or ``.camera_config``."""
+    base = env.unwrapped
+    candidates = [getattr(getattr(base, "cfg", None), "camera", None)]
+    candidates += [getattr(base, name, None) for name in ("camera", "camera_config")]
+    return next((cam for cam in candidates if isinstance(cam, CameraConfig)), None)
 
 
 class PerceptionWrapper(gym.ObservationWrapper):
@@ -29,7 +28,7 @@ class PerceptionWrapper(gym.ObservationWrapper):
         * ``history=K``: ``rgb_history`` (3K,H,W) and ``depth_history`` (K,H,W), oldest first.
 
     The camera model for undistortion is taken from ``env.unwrapped.camera`` when the env has
-    one, unless passed explicitly.
+    one (``env.unwrapped.cfg.camera``), unless passed explicitly.
     """
 
     def __init__(
