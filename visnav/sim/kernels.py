@@ -372,6 +372,9 @@ def render_view(
             rb = min(H - 1, int(math.floor(r_bot)))
             if ra > rb:
                 continue
+            # lit by the tunnel lamps when the face looks into a roofed cell, else by daylight
+            if has_roof:
+                m = _raster_at(raster, meta, cam_x + t * dx + 0.1 * nx, cam_y + t * dy + 0.1 * ny)
             if m & W.ROOF_BIT:
                 shade = tunnel_light
             else:

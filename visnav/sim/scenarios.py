@@ -526,9 +526,10 @@ def _rasterise(b: _Builder, path: np.ndarray) -> tuple[np.ndarray, tuple[float, 
             i1 = int((s1 + b.path_road_s0) / W.PATH_DS)
             seg = road[max(0, i0) : min(len(road), i1 + 1)]
             if len(seg) >= 2:
-                cv2.polylines(roof, [_to_px(seg, origin, cell, shift)], False, 1,
-                              thick(2 * (hw + KERB_WIDTH + TUNNEL_WALL_GAP + 0.3)), lineType=cv2.LINE_8,
-                              shift=shift)
+                # a filled band (thick polylines would add round caps beyond the portals)
+                half = hw + KERB_WIDTH + TUNNEL_WALL_GAP + 0.3
+                band = np.concatenate([offset_polyline(seg, half), offset_polyline(seg, -half)[::-1]])
+                cv2.fillPoly(roof, [_to_px(band, origin, cell, shift)], 1, lineType=cv2.LINE_8, shift=shift)
         img[roof > 0] |= W.ROOF_BIT
     return img, origin, cell
 
