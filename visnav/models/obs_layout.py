@@ -88,9 +88,7 @@ class ObservationLayout:
                 if image_hw is not None and tuple(hw) != image_hw:
                     raise ValueError(f"image {key!r} is {hw}, others are {image_hw}; sizes must match")
                 image_hw = tuple(int(s) for s in hw)
-                images.append(
-                    ImageEntry(key, int(channels), channels_last, scale_uint8 and sub.dtype == np.uint8)
-                )
+                images.append(ImageEntry(key, int(channels), channels_last, scale_uint8 and sub.dtype == np.uint8))
             else:
                 vector_keys.append(key)
                 vector_dim += math.prod(sub.shape)

@@ -122,17 +122,13 @@ class ResAttnEncoder(nn.Module):
 
 
 @register_encoder("res_attn")
-def build_res_attn(
-    in_shape: tuple[int, int, int], feature_dim: int = FEATURE_DIM, **overrides
-) -> ResAttnEncoder:
+def build_res_attn(in_shape: tuple[int, int, int], feature_dim: int = FEATURE_DIM, **overrides) -> ResAttnEncoder:
     """The paper's widths: trunk 256, bottleneck 64, standard 3×3 convolutions."""
     return ResAttnEncoder(in_shape, _with(PAPER_CONFIG, overrides), feature_dim)
 
 
 @register_encoder("res_attn_lite")
-def build_res_attn_lite(
-    in_shape: tuple[int, int, int], feature_dim: int = FEATURE_DIM, **overrides
-) -> ResAttnEncoder:
+def build_res_attn_lite(in_shape: tuple[int, int, int], feature_dim: int = FEATURE_DIM, **overrides) -> ResAttnEncoder:
     """The deployable variant: trunk 64, bottleneck 16, depthwise-separable 3×3 convolutions."""
     return ResAttnEncoder(in_shape, _with(LITE_CONFIG, overrides), feature_dim)
 

@@ -51,9 +51,7 @@ class VisnavFeaturesExtractor(BaseFeaturesExtractor):
             sub = subspaces[entry.key] if subspaces is not None else observation_space
             sb3_scaled = normalize_images and is_image_space(sub)
             fixed.append(
-                ImageEntry(
-                    entry.key, entry.channels, entry.channels_last, entry.scale_uint8 and not sb3_scaled
-                )
+                ImageEntry(entry.key, entry.channels, entry.channels_last, entry.scale_uint8 and not sb3_scaled)
             )
         layout = replace(layout, images=tuple(fixed))
         if layout.image_shape is None:
@@ -65,9 +63,7 @@ class VisnavFeaturesExtractor(BaseFeaturesExtractor):
         if layout.image_shape is None:
             self.encoder = build_encoder("mlp", (layout.vector_dim,), feature_dim=feature_dim)
         else:
-            self.encoder = build_encoder(
-                encoder, layout.image_shape, feature_dim=feature_dim, **encoder_kwargs
-            )
+            self.encoder = build_encoder(encoder, layout.image_shape, feature_dim=feature_dim, **encoder_kwargs)
 
     def forward(self, observations: dict[str, torch.Tensor] | torch.Tensor) -> torch.Tensor:
         """(B, ...) observations → (B, features_dim)."""
