@@ -6,6 +6,7 @@ from visnav.perception.history import FrameHistory
 from visnav.perception.image_ops import Undistorter
 from visnav.perception.pipeline import DEPTH_HISTORY_KEY, FLOW_KEY, RGB_HISTORY_KEY, PerceptionPipeline
 from visnav.perception.preprocess import Preprocessor
+from visnav.perception.vector_wrapper import PerceptionVectorWrapper
 from visnav.perception.wrapper import PerceptionWrapper, find_camera
 
 __all__ = [
@@ -17,6 +18,7 @@ __all__ = [
     "FlowFeatureExtractor",
     "FrameHistory",
     "PerceptionPipeline",
+    "PerceptionVectorWrapper",
     "PerceptionWrapper",
     "PreprocessConfig",
     "Preprocessor",

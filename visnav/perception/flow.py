@@ -110,6 +110,13 @@ class FlowFeatureExtractor:
         # The centre pixels carry no radial information (r ≈ 0) and would divide by ~0.
         self._radial_weight = np.where(r2 >= 1.0, 1.0 / np.maximum(r2, 1.0), 0.0).astype(np.float32)
         self._rx, self._ry = rx, ry
+        rows_px = np.diff(self._row_edges).astype(np.float32)
+        cols_px = np.diff(self._col_edges).astype(np.float32)
+        self._cell_counts = np.outer(rows_px, cols_px)
+        has_radial = (self._radial_weight > 0).astype(np.float32)
+        radial_counts = np.add.reduceat(np.add.reduceat(has_radial, self._row_edges[:-1], 0), self._col_edges[:-1], 1)
+        # inverse TTC averages only over pixels that carry radial information
+        self._radial_counts = np.maximum(radial_counts, 1.0)
         self._geometry = (height, width)
 
     def features_from_flow(self, flow: np.ndarray) -> np.ndarray:
@@ -125,20 +132,19 @@ class FlowFeatureExtractor:
         self._prepare_geometry(height, width)
         fps = self.config.fps
         u, v = flow[..., 0], flow[..., 1]
-        divergence = np.gradient(u, axis=1) + np.gradient(v, axis=0)
-        radial = (self._rx * u + self._ry * v) * self._radial_weight
-        out = np.empty((self.config.grid_rows, self.config.grid_cols, 4), dtype=np.float32)
-        for i in range(self.config.grid_rows):
-            r0, r1 = self._row_edges[i], self._row_edges[i + 1]
-            for j in range(self.config.grid_cols):
-                c0, c1 = self._col_edges[j], self._col_edges[j + 1]
-                out[i, j, 0] = u[r0:r1, c0:c1].mean() * fps / width
-                out[i, j, 1] = v[r0:r1, c0:c1].mean() * fps / width
-                out[i, j, 2] = divergence[r0:r1, c0:c1].mean() * fps
-                weights = self._radial_weight[r0:r1, c0:c1] > 0
-                out[i, j, 3] = radial[r0:r1, c0:c1].sum() / max(int(weights.sum()), 1) * fps
+        fields = np.empty((height, width, 4), dtype=np.float32)
+        fields[..., 0] = u
+        fields[..., 1] = v
+        fields[..., 2] = np.gradient(u, axis=1) + np.gradient(v, axis=0)
+        fields[..., 3] = (self._rx * u + self._ry * v) * self._radial_weight
+        # Region sums of all four fields at once (reduceat over the grid edges), then means.
+        sums = np.add.reduceat(np.add.reduceat(fields, self._row_edges[:-1], axis=0), self._col_edges[:-1], axis=1)
+        out = sums / self._cell_counts[..., None]
+        out[..., 0:2] *= fps / width
+        out[..., 2] *= fps
+        out[..., 3] *= fps * self._cell_counts / self._radial_counts
         clip = self.config.clip
-        return np.clip(out.reshape(-1), -clip, clip)
+        return np.clip(out.reshape(-1), -clip, clip).astype(np.float32)
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """Consumes the next frame and returns the motion features since the previous one.
