@@ -90,3 +90,20 @@ def test_distillation_finetune_recovers_the_teacher():
     losses = finetune_distill(student, teacher, data, steps=80, batch_size=32, lr=1e-3)
     assert len(losses) == 80
     assert gap(student) < 0.5 * before, (before, gap(student))
+
+
+def test_pruned_weights_load_into_a_fresh_policy(tmp_path):
+    from safetensors.torch import load_file, save_file
+
+    from visnav.models.pruning import load_pruned_state_dict
+
+    pruned = make_policy("res_attn_lite").eval()
+    prune_policy(pruned, ratio=0.5)
+    save_file(pruned.state_dict(), tmp_path / "pruned.safetensors")
+    fresh = make_policy("res_attn_lite", seed=5).eval()
+    load_pruned_state_dict(fresh, load_file(tmp_path / "pruned.safetensors"))
+    assert count_params(fresh) == count_params(pruned)
+    obs = obs_batch(2)
+    with torch.no_grad():
+        for a, b in zip(fresh(obs), pruned(obs), strict=True):
+            torch.testing.assert_close(a, b)

@@ -257,3 +257,44 @@ def finetune_distill(
         idx = torch.randint(0, n, (min(batch_size, n),), generator=generator)
         batches.append({k: v[idx] for k, v in observations.items()})
     return finetune(student, distillation_loss(teacher), batches, steps=steps, lr=lr)
+
+
+def load_pruned_state_dict(policy: ActorCritic, state_dict: Mapping[str, torch.Tensor]) -> ActorCritic:
+    """Loads the weights of a pruned policy into a freshly built (unpruned) one, in place.
+
+    Pruning changes layer widths, so a plain ``load_state_dict`` fails. This resizes every
+    Conv2d / Linear / LayerNorm to the saved shapes (depthwise convolutions keep
+    ``groups == channels``) and then loads strictly, so checkpoints can stay plain tensors
+    (e.g. safetensors) instead of pickled modules.
+
+    Args:
+        policy: built with the same ``build_policy`` arguments as the pruned one.
+        state_dict: ``pruned_policy.state_dict()``.
+
+    Returns:
+        ``policy``, now with the pruned architecture and weights.
+    """
+    for name, module in policy.named_modules():
+        key = f"{name}.weight" if name else "weight"
+        if key not in state_dict or not hasattr(module, "weight"):
+            continue
+        shape = tuple(state_dict[key].shape)
+        if tuple(module.weight.shape) == shape:
+            continue
+        if isinstance(module, nn.Conv2d):
+            depthwise = module.groups > 1 and module.groups == module.in_channels
+            module.out_channels = shape[0]
+            module.in_channels = shape[0] if depthwise else shape[1] * module.groups
+            if depthwise:
+                module.groups = shape[0]
+        elif isinstance(module, nn.Linear):
+            module.out_features, module.in_features = shape
+        elif isinstance(module, nn.LayerNorm):
+            module.normalized_shape = shape
+        else:
+            raise TypeError(f"cannot resize {type(module).__name__} at {name!r}")
+        module.weight = nn.Parameter(torch.empty(shape))
+        if getattr(module, "bias", None) is not None:
+            module.bias = nn.Parameter(torch.empty(tuple(state_dict[f"{name}.bias"].shape)))
+    policy.load_state_dict(state_dict, strict=True)
+    return policy
