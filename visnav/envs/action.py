@@ -53,7 +53,7 @@ class DiscreteActions:
 
     def wheels(self, actions: np.ndarray) -> np.ndarray:
         a = np.asarray(actions, dtype=np.int64).reshape(-1)
-        if np.any((a < 0) | (a > 5)):
+        if a.min() < 0 or a.max() > 5:
             raise ValueError(f"discrete actions must be in 0..5, got {a}")
         return self.table[a]
 

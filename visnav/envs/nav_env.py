@@ -42,28 +42,31 @@ def make_source(cfg: EnvConfig) -> ScenarioSource:
 
 def step_info(quant: np.ndarray, terms: np.ndarray, robot: np.ndarray) -> dict[str, Any]:
     """The ``info`` dict of one instance after a step (Python scalars only)."""
-    kind = int(quant[K.Q_COLLISION_KIND])
-    success = bool(quant[K.Q_SUCCESS])
+    q = quant.tolist()  # one conversion instead of a NumPy scalar per field (hot path)
+    rb = robot.tolist()
+    kind = int(q[K.Q_COLLISION_KIND])
+    success = q[K.Q_SUCCESS] > 0.0
+    collision = q[K.Q_COLLISION] > 0.0
     return {
         "is_success": success,
         "success": success,
-        "collision": bool(quant[K.Q_COLLISION]),
-        "collision_kind": COLLISION_KINDS[kind] if quant[K.Q_COLLISION] and kind >= 0 else None,
-        "battery_out": bool(quant[K.Q_BATTERY_OUT]),
-        "timeout": bool(quant[K.Q_TIMEOUT]),
-        "cte": float(quant[K.Q_CTE]),
-        "route_completion": float(min(1.0, max(0.0, quant[K.Q_PROGRESS]))),
-        "route_progress": float(quant[K.Q_S]),
-        "clearance": float(quant[K.Q_CLEARANCE]),
-        "obstacle_clearance": float(quant[K.Q_OBS_CLEARANCE]),
-        "speed": float(quant[K.Q_SPEED]),
-        "yaw_rate": float(quant[K.Q_YAW_RATE]),
-        "heading_error": float(quant[K.Q_HEADING_ERR]),
-        "goal_distance": float(quant[K.Q_GOAL_DIST]),
-        "battery": float(robot[K.R_BATT]),
-        "sim_time": float(robot[K.R_T]),
-        "pose": (float(robot[K.R_X]), float(robot[K.R_Y]), float(robot[K.R_YAW])),
-        "reward_terms": {name: float(terms[k]) for k, name in enumerate(TERM_NAMES)},
+        "collision": collision,
+        "collision_kind": COLLISION_KINDS[kind] if collision and kind >= 0 else None,
+        "battery_out": q[K.Q_BATTERY_OUT] > 0.0,
+        "timeout": q[K.Q_TIMEOUT] > 0.0,
+        "cte": q[K.Q_CTE],
+        "route_completion": min(1.0, max(0.0, q[K.Q_PROGRESS])),
+        "route_progress": q[K.Q_S],
+        "clearance": q[K.Q_CLEARANCE],
+        "obstacle_clearance": q[K.Q_OBS_CLEARANCE],
+        "speed": q[K.Q_SPEED],
+        "yaw_rate": q[K.Q_YAW_RATE],
+        "heading_error": q[K.Q_HEADING_ERR],
+        "goal_distance": q[K.Q_GOAL_DIST],
+        "battery": rb[K.R_BATT],
+        "sim_time": rb[K.R_T],
+        "pose": (rb[K.R_X], rb[K.R_Y], rb[K.R_YAW]),
+        "reward_terms": dict(zip(TERM_NAMES, terms.tolist(), strict=True)),
     }
 
 
@@ -122,16 +125,14 @@ class VisNavEnv(gym.Env):
     def step(self, action):
         if self.instance is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        wheels = self._actions.wheels(np.asarray(action)[None])
-        self.sim.step(wheels)
-        q = self.sim.quant[0]
-        terms = self.sim.terms[0]
-        reward = float(terms.sum())
-        terminated = bool(q[K.Q_SUCCESS] or q[K.Q_COLLISION] or q[K.Q_BATTERY_OUT])
-        truncated = bool(q[K.Q_TIMEOUT])
+        self.sim.step(self._actions.wheels(np.asarray(action)[None]))
+        info = step_info(self.sim.quant[0], self.sim.terms[0], self.sim.robot[0])
+        reward = sum(info["reward_terms"].values())
+        terminated = info["success"] or info["collision"] or info["battery_out"]
+        truncated = info["timeout"]
         if self.render_mode is not None:
-            self._trail.append((float(self.sim.robot[0, K.R_X]), float(self.sim.robot[0, K.R_Y])))
-        return self._observation(), reward, terminated, truncated, step_info(q, terms, self.sim.robot[0])
+            self._trail.append(info["pose"][:2])
+        return self._observation(), reward, terminated, truncated, info
 
     def _observation(self) -> dict[str, np.ndarray]:
         rgb = self.sim.rgb[0]

@@ -52,6 +52,9 @@ KIND_KERB = 8
  C_TUNNEL_LIGHT, C_HEADLIGHT, C_HEAD_COS, C_HEAD_RANGE, C_WETNESS, C_EXPOSURE) = range(15)
 COND_COLS = 15
 
+# LLVM fast-math without the no-NaN/no-inf assumptions (misses are coded as inf).
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
 # State vector scales (see docs/observation.md).
 GOAL_SCALE = 20.0
 YAW_RATE_SCALE = 2.0
@@ -207,7 +210,7 @@ def _obstacle_albedo(kind, zf, u, face_len, base_r, base_g, base_b):
     return r, g, b
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def render_view(
     cam_x, cam_y, cam_yaw, cam_h, f, depth_range, draw_far,
     col_u, row_v, floor_dperp, norm, floor_depth_u8, floor_fog, floor_head,
@@ -240,66 +243,84 @@ def render_view(
     rw = int(meta[W.RMETA_W])
     rh = int(meta[W.RMETA_H])
     # --- floor (and ceiling/sky) ---
+    col_dx = np.empty(Wd)
+    col_dy = np.empty(Wd)
+    for c in range(Wd):
+        col_dx[c] = cy_ + col_u[c] * rx
+        col_dy[c] = sy_ + col_u[c] * ry
+    bx = cam_x - x0
+    by = cam_y - y0
     for r in range(H):
-        dp = floor_dperp[r]
-        for c in range(Wd):
-            dx = cy_ + col_u[c] * rx
-            dy = sy_ + col_u[c] * ry
-            if row_v[r] > 1e-9:
-                px = cam_x + dp * dx
-                py = cam_y + dp * dy
-                fx = (px - x0) * inv_cell
-                fy = (py - y0) * inv_cell
-                ix = int(math.floor(fx))
-                iy = int(math.floor(fy))
+        if row_v[r] > 1e-9:
+            dp = floor_dperp[r]
+            mirror = H - 1 - r
+            for c in range(Wd):
+                fx = (bx + dp * col_dx[c]) * inv_cell
+                fy = (by + dp * col_dy[c]) * inv_cell
+                ix = int(fx) if fx >= 0.0 else -1
+                iy = int(fy) if fy >= 0.0 else -1
                 m = 0
                 if ix >= 0 and iy >= 0 and ix < rw and iy < rh:
                     m = raster[iy * rw + ix]
                 mat = m & W.MAT_MASK
                 tex = 0.92 + 0.16 * _hash01(ix, iy)
                 light = tunnel_light if (m & W.ROOF_BIT) else ground_light
-                light += headlight * floor_head[r, c]
+                if headlight > 0.0:
+                    light += headlight * floor_head[r, c]
                 cr = palette[mat, 0] * tex
                 cg = palette[mat, 1] * tex
                 cb = palette[mat, 2] * tex
                 if wet > 0.0 and (mat == W.MAT_ASPHALT or mat == W.MAT_SIDEWALK):
                     # wet surfaces darken and mirror some of the sky
                     k = 0.55 * wet
-                    cr = cr * (1 - k) + k * 0.5 * sky_rgb[H - 1 - r, 0]
-                    cg = cg * (1 - k) + k * 0.5 * sky_rgb[H - 1 - r, 1]
-                    cb = cb * (1 - k) + k * 0.5 * sky_rgb[H - 1 - r, 2]
-                t = floor_fog[r, c]
-                cr = cr * light * exposure * t + air_r * (1 - t)
-                cg = cg * light * exposure * t + air_g * (1 - t)
-                cb = cb * light * exposure * t + air_b * (1 - t)
+                    cr = cr * (1 - k) + k * 0.5 * sky_rgb[mirror, 0]
+                    cg = cg * (1 - k) + k * 0.5 * sky_rgb[mirror, 1]
+                    cb = cb * (1 - k) + k * 0.5 * sky_rgb[mirror, 2]
+                g = light * exposure
+                if beta > 0.0:
+                    t = floor_fog[r, c]
+                    g *= t
+                    cr = cr * g + air_r * (1 - t)
+                    cg = cg * g + air_g * (1 - t)
+                    cb = cb * g + air_b * (1 - t)
+                else:
+                    cr *= g
+                    cg *= g
+                    cb *= g
                 zbuf[r, c] = dp
                 out_depth[0, r, c] = floor_depth_u8[r, c]
-            else:
-                cr = sky_rgb[r, 0]
-                cg = sky_rgb[r, 1]
-                cb = sky_rgb[r, 2]
+                out_rgb[0, r, c] = min(255, int(cr * 255.0 + 0.5))
+                out_rgb[1, r, c] = min(255, int(cg * 255.0 + 0.5))
+                out_rgb[2, r, c] = min(255, int(cb * 255.0 + 0.5))
+        else:
+            sr = min(255, int(sky_rgb[r, 0] * 255.0 + 0.5))
+            sg = min(255, int(sky_rgb[r, 1] * 255.0 + 0.5))
+            sb = min(255, int(sky_rgb[r, 2] * 255.0 + 0.5))
+            for c in range(Wd):
                 zbuf[r, c] = 1e9
                 out_depth[0, r, c] = 255
-                if has_roof:
-                    # ceiling casting: where the ceiling plane is hit under a tunnel roof
-                    dpc = (ceiling_h - cam_h) / max(-row_v[r], 1e-6)
-                    if dpc < draw_far:
-                        px = cam_x + dpc * dx
-                        py = cam_y + dpc * dy
+                out_rgb[0, r, c] = sr
+                out_rgb[1, r, c] = sg
+                out_rgb[2, r, c] = sb
+            if has_roof:
+                # ceiling casting: where the ceiling plane is hit under a tunnel roof
+                dpc = (ceiling_h - cam_h) / max(-row_v[r], 1e-6)
+                if dpc < draw_far:
+                    for c in range(Wd):
+                        px = cam_x + dpc * col_dx[c]
+                        py = cam_y + dpc * col_dy[c]
                         m = _raster_at(raster, meta, px, py)
                         if m & W.ROOF_BIT:
                             ell = dpc * norm[r, c]
                             t = math.exp(-beta * ell)
                             lt = tunnel_light + headlight * floor_head[H - 1 - r, c]
                             tex = 0.94 + 0.12 * _hash01(int(px * 2.0), int(py * 2.0))
-                            cr = 0.55 * tex * lt * exposure * t + air_r * (1 - t)
-                            cg = 0.55 * tex * lt * exposure * t + air_g * (1 - t)
-                            cb = 0.58 * tex * lt * exposure * t + air_b * (1 - t)
+                            g = tex * lt * exposure * t
                             zbuf[r, c] = dpc
                             out_depth[0, r, c] = min(255, int(255.0 * min(ell, depth_range) / depth_range + 0.5))
-            out_rgb[0, r, c] = min(255, max(0, int(cr * 255.0 + 0.5)))
-            out_rgb[1, r, c] = min(255, max(0, int(cg * 255.0 + 0.5)))
-            out_rgb[2, r, c] = min(255, max(0, int(cb * 255.0 + 0.5)))
+                            out_rgb[0, r, c] = min(255, int((0.55 * g + air_r * (1 - t)) * 255.0 + 0.5))
+                            out_rgb[1, r, c] = min(255, int((0.55 * g + air_g * (1 - t)) * 255.0 + 0.5))
+                            out_rgb[2, r, c] = min(255, int((0.58 * g + air_b * (1 - t)) * 255.0 + 0.5))
     # --- vertical obstacles, obstacle-major with a z-buffer ---
     half_fov = math.atan(max(abs(col_u[0]), abs(col_u[Wd - 1])))
     for j in range(n_obs):

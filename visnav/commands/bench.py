@@ -1,0 +1,38 @@
+"""``visnav bench env|model``: performance figures (SPEC §7)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def _run(args: argparse.Namespace) -> None:
+    if args.what == "env":
+        from visnav.bench import env as bench_env
+
+        extra = {}
+        if args.with_noise:
+            extra["rain + all noise"] = {
+                "weather": "rain",
+                "noise": {"rgb_snr_db": 20.0, "salt_pepper_density": 0.03, "depth_sigma_at_range": 0.3},
+            }
+        results = bench_env.run(steps=args.steps, seed=args.seed, extra=extra)
+        print(json.dumps(results, indent=2) if args.json else bench_env.to_markdown(results))
+    elif args.what == "model":
+        from visnav.bench import model as bench_model
+
+        results = bench_model.run(json_output=args.json)
+        if args.json:
+            print(json.dumps(results, indent=2))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="measure performance (SPEC §7)",
+                       description="Measure throughput and latency; figures go into docs/benchmarks.md.")
+    p.add_argument("what", choices=["env", "model"],
+                   help="env: simulator steps/s; model: policy size, FLOPs, latency, memory")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON instead of Markdown")
+    p.add_argument("--steps", type=int, default=20_000, help="env only: env steps per measurement")
+    p.add_argument("--seed", type=int, default=0, help="env only: seed of the scenes and random actions")
+    p.add_argument("--with-noise", action="store_true", help="env only: also measure rain with every sensor noise on")
+    p.set_defaults(func=_run)
