@@ -9,8 +9,8 @@ With ``r = precipitation / 100`` (CARLA's 0–100 scale):
 
 * **Streaks** — about ``STREAK_DENSITY · r · H · W`` short slanted lines per frame (length
   6–14 % of the image height, one wind slant per frame, 0.15–0.45 px sideways per row), each
-  blended toward white with opacity ``α ∈ [0.25, 0.55]`` scaled by the frame's brightness
-  (``0.4 + 0.6 · min(1, mean/110)``: dim at night): ``v ← v + α · (255 − v)``, so a streak pixel
+  blended toward white with opacity ``α ∈ [0.2, 0.5]`` scaled by the frame's brightness
+  (``0.2 + 0.8 · min(1, mean/110)``: dim at night): ``v ← v + α · (255 − v)``, so a streak pixel
   is never darker than the clean one.
 * **Depth dropout** — every valid depth pixel (code < 255) is set to 0 (*invalid return*) with
   probability ``r · (DROPOUT_NEAR + (DROPOUT_FAR − DROPOUT_NEAR) · z / z_max)``: 2 % near the
@@ -42,8 +42,8 @@ __all__ = [
     "apply_weather",
 ]
 
-STREAK_DENSITY = 0.01
-"""Streaks per pixel at precipitation 100 (about 41 streaks on a 64×64 frame)."""
+STREAK_DENSITY = 0.007
+"""Streaks per pixel at precipitation 100 (about 29 streaks on a 64×64 frame, 134 at 160×120)."""
 DROPOUT_NEAR = 0.02
 """Depth dropout probability next to the camera at precipitation 100."""
 DROPOUT_FAR = 0.25
@@ -94,7 +94,7 @@ def _rain_kernel(rgb, depth, out_rgb, out_depth, n_ch, h, w, rain, key, streak_d
             dst[i] = v
             total += np.int64(v)
         mean = total / max(1, src.shape[0])
-        light = 0.4 + 0.6 * min(1.0, mean / 110.0)
+        light = 0.2 + 0.8 * min(1.0, mean / 110.0)
         # --- streaks ---
         word = _mix(fkey, np.uint64(0))
         n_streaks = int(streak_density * rain * hw + _u16(word, 0))  # stochastic rounding
@@ -107,7 +107,7 @@ def _rain_kernel(rgb, depth, out_rgb, out_depth, n_ch, h, w, rain, key, streak_d
             length = int(base_len * (1.0 + 1.33 * _u16(word, 0)))
             x0 = -abs(slope) * length + (w + 2.0 * abs(slope) * length) * _u16(word, 1)
             y0 = int(-length + (h + length) * _u16(word, 2))
-            alpha = (0.25 + 0.3 * _u16(word, 3)) * light
+            alpha = (0.2 + 0.3 * _u16(word, 3)) * light
             for k in range(length):
                 y = y0 + k
                 if y < 0 or y >= h:
