@@ -1,0 +1,1 @@
+"""Evaluation: episode records, metrics, statistics and tables."""
