@@ -42,3 +42,25 @@ def test_demo_writes_gifs_and_maps(tmp_path, capsys):
     assert all(p.stat().st_size > 1000 for p in gifs + pngs)
     # the scripted lane keeper finishes the empty straight road
     assert "VisNav-Straight-v0#0" in out and "goal" in out.split("VisNav-Straight-v0#0")[1].splitlines()[0]
+
+
+def test_scenarios_list_json_has_spec_fields(capsys):
+    import json
+
+    assert main(["scenarios", "list", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 1000
+    fields = {"id", "split", "layout_kind", "layout", "obstacle_type", "lighting", "weather", "n_dynamic", "seed"}
+    assert all(fields <= set(r) for r in rows)
+    assert sum(r["split"] == "test" for r in rows) == 200
+    assert {r["layout_kind"] for r in rows} == {"straight", "curve", "dense"}
+
+
+def test_scenarios_show_writes_png(tmp_path, capsys):
+    out = tmp_path / "inst.png"
+    assert main(["scenarios", "show", "sim-0007", "--out", str(out)]) == 0
+    import cv2
+
+    img = cv2.imread(str(out))
+    assert img is not None and img.shape[0] > 200 and img.shape[1] > 500
+    assert main(["scenarios", "show", "sim-99999", "--out", str(out)]) == 2

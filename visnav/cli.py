@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from visnav.commands import CLIError
 from visnav.config import ConfigError
 
-VERBS = ("visnav.commands.bench", "visnav.commands.demo")
+VERBS = ("visnav.commands.bench", "visnav.commands.demo", "visnav.commands.scenarios")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -14,9 +14,11 @@ from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.kernels import STATE_CLIP, TERM_NAMES
+from visnav.sim.conditions import WeatherParameters
 from visnav.sim.noise import apply_noise
 from visnav.sim.simulator import BatchSimulator
 from visnav.sim.topdown import top_down
+from visnav.sim.weather import apply_weather
 
 COLLISION_KINDS = (*W.KIND_NAMES, "kerb")
 
@@ -70,6 +72,19 @@ def step_info(quant: np.ndarray, terms: np.ndarray, robot: np.ndarray) -> dict[s
     }
 
 
+def sensor_frames(rgb: np.ndarray, depth: np.ndarray, weather: WeatherParameters, cfg: EnvConfig,
+                  rng: np.random.Generator, sheltered: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """What the sensors deliver from a rendered frame: rain effects (streaks, depth dropout;
+    none when ``sheltered`` under a roof), then sensor noise. Always new arrays; the
+    simulator's buffers are left untouched."""
+    rained = weather.precipitation > 0.0 and not sheltered
+    if rained:
+        rgb, depth = apply_weather(rgb, depth, weather, rng, cfg.camera.depth_range)
+    if cfg.noise.enabled:
+        return apply_noise(rgb, depth, cfg.noise, rng, cfg.camera.depth_range)
+    return (rgb, depth) if rained else (rgb.copy(), depth.copy())
+
+
 class VisNavEnv(gym.Env):
     """First-person RGB-D navigation of a differential-drive robot (SPEC §2).
 
@@ -105,7 +120,6 @@ class VisNavEnv(gym.Env):
         self.observation_space = observation_space(self.cfg)
         self._source = source if source is not None else make_source(self.cfg)
         self._keys = self.cfg.observation_keys
-        self._noisy = self.cfg.noise.enabled
         self.instance: Instance | None = None
         self._trail: list[tuple[float, float]] = []
         self._last_rgb: np.ndarray | None = None
@@ -135,12 +149,8 @@ class VisNavEnv(gym.Env):
         return self._observation(), reward, terminated, truncated, info
 
     def _observation(self) -> dict[str, np.ndarray]:
-        rgb = self.sim.rgb[0]
-        depth = self.sim.depth[0]
-        if self._noisy:
-            rgb, depth = apply_noise(rgb, depth, self.cfg.noise, self.np_random, self.cfg.camera.depth_range)
-        else:
-            rgb, depth = rgb.copy(), depth.copy()
+        rgb, depth = sensor_frames(self.sim.rgb[0], self.sim.depth[0], self.instance.weather, self.cfg,
+                                   self.np_random, sheltered=self.sim.under_roof(0))
         self._last_rgb = rgb
         obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[0].copy()}
         return {k: obs[k] for k in self._keys}

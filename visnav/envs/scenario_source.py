@@ -42,9 +42,12 @@ class ScenarioSource(Protocol):
 
 
 class _WorldCache:
-    """Small LRU of generated worlds, so repeated instances (suite, fixed seeds) skip generation."""
+    """LRU of generated worlds, so repeated instances (the suite, fixed seeds) skip generation.
 
-    def __init__(self, capacity: int = 64) -> None:
+    1,024 worlds hold the whole 1,000-instance suite: about 0.25 MB each (mostly the ground raster).
+    """
+
+    def __init__(self, capacity: int = 1024) -> None:
         self.capacity = capacity
         self._items: OrderedDict[ScenarioSpec, World] = OrderedDict()
 

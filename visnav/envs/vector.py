@@ -23,6 +23,7 @@ from visnav.envs.nav_env import make_source, observation_space, step_info
 from visnav.sim import kernels as K
 from visnav.sim.noise import apply_noise
 from visnav.sim.simulator import BatchSimulator
+from visnav.sim.weather import apply_rain
 
 # Per-step info arrays of the vector env (name → quantity column).
 _VECTOR_INFO = {
@@ -123,13 +124,16 @@ class VisNavVectorEnv(VectorEnv):
         return obs, rewards.astype(np.float64), terminated, truncated, info
 
     def _observation(self, idx: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        sel = slice(None) if idx is None else idx
-        rgb = self.sim.rgb[sel]
+        sel = np.arange(self.num_envs) if idx is None else idx
+        rgb = self.sim.rgb[sel]  # fancy indexing: already a copy
         depth = self.sim.depth[sel]
+        for k, i in enumerate(sel):
+            weather = self.instances[i].weather
+            if weather.precipitation > 0.0 and not self.sim.under_roof(i):
+                apply_rain(rgb[k], depth[k], weather.precipitation, self._noise_rng, self.cfg.camera.depth_range,
+                           out_rgb=rgb[k], out_depth=depth[k])
         if self.cfg.noise.enabled:
             rgb, depth = apply_noise(rgb, depth, self.cfg.noise, self._noise_rng, self.cfg.camera.depth_range)
-        else:
-            rgb, depth = rgb.copy(), depth.copy()
         obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[sel].copy()}
         return {k: obs[k] for k in self._keys}
 

@@ -92,12 +92,17 @@ class BatchSimulator:
         self.has_roof[i] = bool(world.tunnels)
         self.max_steps[i] = math.ceil(2.0 * world.route_length / self.robot_cfg.v_ref * self.robot_cfg.decision_hz)
 
-    def reset_instance(self, i: int) -> None:
-        """Robot back at the start at rest, agents at their start; renders the first frame."""
+    def reset_instance(self, i: int, keep_pose: bool = False) -> None:
+        """Robot back at the start at rest (or at rest where it is, with ``keep_pose``), agents at
+        their start; renders the first frame."""
         self.worlds.restore_obstacles(i)
         r = self.robot[i]
+        pose = r[[K.R_X, K.R_Y, K.R_YAW, K.R_SEG]].copy()
         r[:] = 0.0
-        r[K.R_X], r[K.R_Y], r[K.R_YAW] = self.worlds.start[i]
+        if keep_pose:
+            r[K.R_X], r[K.R_Y], r[K.R_YAW], r[K.R_SEG] = pose
+        else:
+            r[K.R_X], r[K.R_Y], r[K.R_YAW] = self.worlds.start[i]
         r[K.R_BATT] = self.robot_cfg.battery_initial
         self._active[:] = 0
         self._active[i] = 2  # measure and render only
@@ -125,3 +130,15 @@ class BatchSimulator:
             self._scratch_rgb, self._scratch_depth,
             self.rgb, self.depth, self.state, self.quant, self.terms, self._zbuf,
         )
+
+    def under_roof(self, i: int) -> bool:
+        """Whether instance ``i``'s robot stands under a tunnel roof (no rain reaches the lens)."""
+        if not self.has_roof[i]:
+            return False
+        x0, y0, cell, w, h = self.worlds.raster_meta[i]
+        cx = int((self.robot[i, K.R_X] - x0) // cell)
+        cy = int((self.robot[i, K.R_Y] - y0) // cell)
+        if not (0 <= cx < w and 0 <= cy < h):
+            return False
+        return bool(self.worlds.raster[i, cy * int(w) + cx] & W.ROOF_BIT)
+
