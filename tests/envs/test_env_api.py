@@ -143,7 +143,8 @@ def test_vector_env_matches_single_envs():
     vec = gym.make_vec("VisNav-Dense-v0", num_envs=3, vectorization_mode="vector_entry_point")
     singles = [gym.make("VisNav-Dense-v0") for _ in range(3)]
     vobs, _ = vec.reset(seed=11)
-    sobs = [e.reset(seed=11 + i)[0] for i, e in enumerate(singles)]
+    for i, env in enumerate(singles):
+        env.reset(seed=11 + i)
     rng = np.random.default_rng(0)
     for _ in range(40):
         acts = rng.integers(0, 6, size=3)
@@ -158,3 +159,22 @@ def test_vector_env_matches_single_envs():
             np.testing.assert_array_equal(vobs["rgb"][i], o["rgb"])
             np.testing.assert_array_equal(vobs["depth"][i], o["depth"])
             np.testing.assert_allclose(vobs["state"][i], o["state"])
+
+
+@pytest.mark.parametrize("vectorised", [False, True])
+def test_rain_reaches_the_sensors(vectorised):
+    """Rain adds bright streaks to RGB and drops depth returns (0 = invalid), in both envs."""
+    if vectorised:
+        env = gym.make_vec("VisNav-Straight-v0", num_envs=2, vectorization_mode="vector_entry_point", weather="rain")
+        obs, _ = env.reset(seed=1)
+        rgb, depth = obs["rgb"][0], obs["depth"][0]
+        clean_rgb, clean_depth = env.unwrapped.sim.rgb[0], env.unwrapped.sim.depth[0]
+    else:
+        env = gym.make("VisNav-Straight-v0", weather="rain")
+        obs, _ = env.reset(seed=1)
+        rgb, depth = obs["rgb"], obs["depth"]
+        clean_rgb, clean_depth = env.unwrapped.sim.rgb[0], env.unwrapped.sim.depth[0]
+    brighter = (rgb.astype(int) - clean_rgb.astype(int)).min(axis=0) > 0
+    assert brighter.mean() > 0.005  # streak pixels
+    assert ((depth == 0) & (clean_depth > 0)).mean() > 0.001  # dropout
+    assert (depth < clean_depth).mean() < 0.5

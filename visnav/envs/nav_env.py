@@ -13,8 +13,8 @@ from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource
 from visnav.sim import kernels as K
 from visnav.sim import world as W
-from visnav.sim.kernels import STATE_CLIP, TERM_NAMES
 from visnav.sim.conditions import WeatherParameters
+from visnav.sim.kernels import STATE_CLIP, TERM_NAMES
 from visnav.sim.noise import apply_noise
 from visnav.sim.simulator import BatchSimulator
 from visnav.sim.topdown import top_down

@@ -263,11 +263,11 @@ def _place_dense(b: _Builder, road: np.ndarray, start_s: float, end_s: float) ->
         name = names[int(b.rng.integers(len(names)))]
         block = 2.0 * b.hw - MIN_GAP - float(b.rng.uniform(0.05, 0.3))
         i = min(int(s / W.PATH_DS), len(road) - 1)
-        x, y, h = road[i, 0], road[i, 1], road[i, 2]
-        nx, ny, tx, ty = -math.sin(h), math.cos(h), math.cos(h), math.sin(h)
+        h = road[i, 2]
 
-        def at(lat: float, along: float) -> tuple[float, float]:
-            return x + nx * lat + tx * along, y + ny * lat + ty * along
+        def at(lat: float, along: float, x=road[i, 0], y=road[i, 1], h=h) -> tuple[float, float]:
+            """World point ``lat`` metres left of the road centre and ``along`` metres ahead."""
+            return x - math.sin(h) * lat + math.cos(h) * along, y + math.cos(h) * lat + math.sin(h) * along
 
         rows = 1 + int(b.rng.random() < 0.5)
         shape, hl, hw, height, rgb = _STATIC_PROTOTYPES[name]
