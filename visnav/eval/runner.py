@@ -1,0 +1,197 @@
+"""Run an agent over a suite and record every episode as an :class:`EpisodeTrace`.
+
+An *agent* has ``reset()`` (called at episode start) and ``act(obs, deterministic=True) -> int``
+taking one raw observation as the env returns it; optionally ``value(obs) -> float`` (the
+critic, for the value metrics) and ``planning_time_s`` (set by planners after each ``act``).
+Privileged agents (the classical planner) are built per environment by an *agent factory*
+``factory(env) -> agent``; an expert labeller (same signature) labels every step with the
+expert's action for the accuracy/recall metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from tqdm import tqdm
+
+from visnav.envs.nav_env import VisNavEnv
+from visnav.envs.scenario_source import Instance
+from visnav.envs.suite_source import SuiteSource, suite_env_kwargs
+from visnav.eval.records import EpisodeTrace, TraceRecorder
+from visnav.sim import world as W
+from visnav.sim.suite import SuiteInstance, get_suite
+
+STATIC_COLLISIONS = {"box", "cone", "barrier", "wall", "parked_vehicle", "tunnel"}
+CORRIDOR_MARGIN = 0.6  # metres beyond the moving agent's half-width: half a lane
+
+
+class Agent(Protocol):
+    def reset(self) -> None: ...
+
+    def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int: ...
+
+
+AgentFactory = Callable[[VisNavEnv], Agent]
+
+
+class _SequenceSource:
+    """Hands out suite instances in order (one per reset)."""
+
+    def __init__(self, source: SuiteSource) -> None:
+        self.source = source
+        self.next = 0
+
+    def draw(self, rng: np.random.Generator) -> Instance:
+        inst = self.source.instance(self.next % len(self.source))
+        self.next += 1
+        return inst
+
+
+def collision_category(kind: str | None) -> str | None:
+    """Map the env's collision kind to the metric categories (pedestrian, vehicle, static, kerb)."""
+    if kind is None:
+        return None
+    return "static" if kind in STATIC_COLLISIONS else kind
+
+
+def moving_obstacle_in_corridor(env: VisNavEnv, sensor_range: float) -> bool:
+    """A moving agent ahead of the robot, within sensor range, in its lane corridor."""
+    sim = env.sim
+    n = int(sim.worlds.obs_n[0])
+    if n == 0:
+        return False
+    obs = sim.worlds.obstacles[0, :n]
+    moving = (sim.worlds.dynamics[0, :n, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] > 0)
+    if not moving.any():
+        return False
+    x, y, yaw = sim.robot[0, 0], sim.robot[0, 1], sim.robot[0, 2]
+    dx = obs[moving, W.OBS_X] - x
+    dy = obs[moving, W.OBS_Y] - y
+    ahead = dx * math.cos(yaw) + dy * math.sin(yaw)
+    side = -dx * math.sin(yaw) + dy * math.cos(yaw)
+    half = obs[moving, W.OBS_HW] + CORRIDOR_MARGIN
+    return bool(np.any((ahead > 0) & (ahead < sensor_range) & (np.abs(side) < half)))
+
+
+@dataclass
+class EpisodeSpec:
+    """One evaluation episode: the instance and the env kwargs it needs."""
+
+    instance: SuiteInstance
+    env_kwargs: dict[str, Any]
+
+
+def episode_specs(suite: str, split: str, episodes: int | None = None) -> list[EpisodeSpec]:
+    """The episodes of a suite split (the first ``episodes`` instances, or all)."""
+    instances = get_suite(suite, split)
+    if episodes is not None:
+        instances = instances[:episodes]
+    return [EpisodeSpec(si, dict(si.env_kwargs)) for si in instances]
+
+
+def _groups(specs: Sequence[EpisodeSpec]) -> Iterator[tuple[dict[str, Any], list[SuiteInstance]]]:
+    """Consecutive runs of episodes sharing env kwargs (one env per run)."""
+    key, batch, kwargs = None, [], {}
+    for spec in specs:
+        k = json.dumps(spec.env_kwargs, sort_keys=True)
+        if k != key and batch:
+            yield kwargs, batch
+            batch = []
+        key, kwargs = k, spec.env_kwargs
+        batch.append(spec.instance)
+    if batch:
+        yield kwargs, batch
+
+
+def run_episode(env: VisNavEnv, agent: Agent, expert: Agent | None, algo: str, seed: int,
+                suite: str, split: str, max_steps: int | None = None) -> EpisodeTrace:
+    """Drive one episode (the env's next instance) and record it."""
+    obs, info = env.reset(seed=seed)
+    agent.reset()
+    if expert is not None:
+        expert.reset()
+    rec = TraceRecorder()
+    has_value = callable(getattr(agent, "value", None))
+    sensor_range = env.cfg.camera.depth_range
+    pose = info["pose"]
+    driven = 0.0
+    steps = 0
+    while True:
+        corridor = moving_obstacle_in_corridor(env, sensor_range)
+        value = float(agent.value(obs)) if has_value else math.nan
+        label = int(expert.act(obs, deterministic=True)) if expert is not None else -1
+        t0 = time.perf_counter()
+        action = int(agent.act(obs, deterministic=True))
+        latency = time.perf_counter() - t0
+        planning = float(getattr(agent, "planning_time_s", math.nan))
+        obs, reward, term, trunc, info = env.step(action)
+        steps += 1
+        driven += math.hypot(info["pose"][0] - pose[0], info["pose"][1] - pose[1])
+        pose = info["pose"]
+        rec.record_step(time=info["sim_time"], x=pose[0], y=pose[1], yaw=pose[2], speed=info["speed"],
+                        yaw_rate=info["yaw_rate"], cte=info["cte"], clearance=info["clearance"], action=action,
+                        reward=reward, route_progress=info["route_progress"], expert_action=label, value=value,
+                        decision_latency_s=latency, planning_latency_s=planning, obstacle_in_corridor=corridor)
+        if term or trunc or (max_steps is not None and steps >= max_steps):
+            break
+    inst = env.instance
+    end = "goal" if info["success"] else "collision" if info["collision"] else (
+        "battery" if info["battery_out"] else "timeout")
+    return rec.finish(
+        success=info["success"], collision=info["collision"], timeout=end == "timeout",
+        collision_kind=collision_category(info["collision_kind"]), route_length=inst.world.route_length,
+        shortest_path_length=inst.world.route_length, path_length_driven=driven,
+        scenario_id=inst.instance_id or "", suite=suite, split=split, seed=seed, algo=algo,
+        extra={"end": end, "route_completion": info["route_completion"], "layout_kind": inst.spec.layout_kind},
+    )
+
+
+def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int | None = None, seed: int = 0,
+             algo: str = "agent", expert_factory: AgentFactory | None = None, env_kwargs: dict[str, Any] | None = None,
+             progress: bool = True, on_episode: Callable[[EpisodeTrace], None] | None = None) -> list[EpisodeTrace]:
+    """Evaluate on every instance of ``suite``/``split`` (the first ``episodes`` of them).
+
+    Args:
+        agent_factory: builds the agent for an env (called once per env; envs are built per run of
+            instances sharing their ``env_kwargs``).
+        suite: ``sim``, ``extreme``, ``robustness`` or ``urban`` (or ``NAME/GROUP``).
+        split: ``train`` or ``test``.
+        episodes: limit on the number of instances (in suite order).
+        seed: seed of the env's noise stream (episode ``k`` uses ``seed + k``).
+        algo: label stored in the records.
+        expert_factory: optional expert labeller (e.g. the classical planner).
+        env_kwargs: extra env options for every episode (e.g. ``width``/``height``).
+        progress: show a progress bar.
+        on_episode: called with each finished trace (e.g. to append it to a JSONL file).
+
+    Returns:
+        One trace per episode, in suite order.
+    """
+    specs = episode_specs(suite, split, episodes)
+    traces: list[EpisodeTrace] = []
+    bar = tqdm(total=len(specs), desc=f"evaluate {suite}/{split}", unit="ep", disable=not progress)
+    k = 0
+    for kwargs, instances in _groups(specs):
+        merged = {**kwargs, **(env_kwargs or {})}
+        cfg_kwargs = suite_env_kwargs(instances[0], **merged)
+        probe = VisNavEnv(layout="suite", **cfg_kwargs)
+        env = VisNavEnv(config=probe.cfg, source=_SequenceSource(SuiteSource(probe.cfg, instances)))
+        probe.close()
+        agent = agent_factory(env)
+        expert = expert_factory(env) if expert_factory is not None else None
+        for _ in instances:
+            trace = run_episode(env, agent, expert, algo, seed + k, suite, split)
+            traces.append(trace)
+            if on_episode is not None:
+                on_episode(trace)
+            k += 1
+            bar.update(1)
+        env.close()
+    bar.close()
+    return traces
