@@ -1,0 +1,496 @@
+"""The classical planner: the paper's "traditional method" and the expert of imitation labels.
+
+It has privileged access to the simulator: the static map of the world and the current state
+of every moving agent. Two layers (SPEC §5):
+
+* **Global path** — a Dijkstra cost-to-go field from the goal over the robot-centre free space
+  with a clearance-aware cost that prefers the robot's lane (the reference path) when it is
+  free (:mod:`visnav.algos.planning.maps`). It is the shortest-cost path from every pose at
+  once, so it is built once per world.
+* **Local planner** — a dynamic-window search over the 6 discrete actions: every candidate
+  sequence of actions is forward-simulated with the robot's wheel-lag/acceleration model and
+  the agents' motion model (including their yielding to the robot), checked against the
+  collision rules and scored on the cost-to-go at its end (:mod:`visnav.algos.planning.rollout`).
+  The first action of the best sequence is the decision (receding horizon, 15 Hz).
+
+It works from a :class:`~visnav.envs.nav_env.VisNavEnv` (``env.unwrapped``) or from a
+:class:`~visnav.sim.simulator.BatchSimulator` plus an instance index (so a vector env can label
+all its instances), and measures its wall-clock planning time per decision.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import time
+import weakref
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from visnav.algos.planning.maps import MapConfig, PlanningMap, build_planning_map, descend
+from visnav.algos.planning.rollout import COST_COLS, STATE_COLS, evaluate_sequences
+from visnav.algos.planning import rollout as RO
+from visnav.sim import kernels as K
+from visnav.sim import world as W
+from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION, discrete_wheel_table
+from visnav.sim.simulator import BatchSimulator
+
+N_ACTIONS = 6
+
+
+@dataclass(frozen=True)
+class LocalPlannerConfig:
+    """Dynamic-window search over the discrete actions.
+
+    Attributes:
+        horizon_s: simulated look-ahead of every candidate, seconds.
+        first_steps: decision steps the first action of a candidate is held.
+        second_steps: the lengths (decision steps) tried for a candidate's second action.
+        agent_reach: moving agents farther than this (metres) are ignored for the decision.
+        contact_margin: extra obstacle clearance over the robot radius counted as contact.
+        kerb_margin: extra kerb clearance over the robot radius counted as contact.
+        proximity_margin: extra distance over the sustained-proximity rule's 0.5 m.
+        proximity_time_margin: the sustained-proximity rule fires this much earlier.
+        collision_cost: cost of a predicted rule violation (scaled up to 2× when it is
+            immediate, so unavoidable violations are put off as long as possible).
+        success_bonus: reward (negative cost) for reaching the goal within the horizon.
+        soft_dynamic: moving-agent clearance below which a quadratic cost applies, metres.
+        dynamic_weight: weight of that cost per second.
+        soft_static: static-obstacle clearance below which a quadratic cost applies.
+        static_weight: weight of that cost per second.
+        soft_kerb: kerb clearance below which a quadratic cost applies.
+        kerb_weight: weight of that cost per second.
+        heading_weight: cost of ending a candidate heading away from the global path.
+        goal_margin: the goal counts as reached this much inside its radius.
+        switch_cost: cost of changing the action from the previous decision (stability).
+        steer_cost: cost per 30° of steering of the first action.
+    """
+
+    horizon_s: float = 2.67
+    first_steps: int = 2
+    second_steps: tuple[int, ...] = (4, 10)
+    agent_reach: float = 14.0
+    contact_margin: float = 0.06
+    kerb_margin: float = 0.04
+    proximity_margin: float = 0.08
+    proximity_time_margin: float = 0.15
+    collision_cost: float = 1000.0
+    success_bonus: float = 500.0
+    soft_dynamic: float = 1.0
+    dynamic_weight: float = 20.0
+    soft_static: float = 0.75
+    static_weight: float = 20.0
+    soft_kerb: float = 0.45
+    kerb_weight: float = 20.0
+    heading_weight: float = 1.0
+    goal_margin: float = 0.05
+    switch_cost: float = 0.05
+    steer_cost: float = 0.02
+
+    def cost_vector(self) -> np.ndarray:
+        """The parameter vector of :func:`~visnav.algos.planning.rollout.evaluate_sequences`."""
+        p = np.zeros(COST_COLS)
+        p[RO.C_CONTACT_MARGIN] = self.contact_margin
+        p[RO.C_KERB_MARGIN] = self.kerb_margin
+        p[RO.C_PROX_MARGIN] = self.proximity_margin
+        p[RO.C_PROX_TIME_MARGIN] = self.proximity_time_margin
+        p[RO.C_COLLISION] = self.collision_cost
+        p[RO.C_SUCCESS] = self.success_bonus
+        p[RO.C_SOFT_DYN] = self.soft_dynamic
+        p[RO.C_W_DYN] = self.dynamic_weight
+        p[RO.C_SOFT_STATIC] = self.soft_static
+        p[RO.C_W_STATIC] = self.static_weight
+        p[RO.C_SOFT_KERB] = self.soft_kerb
+        p[RO.C_W_KERB] = self.kerb_weight
+        p[RO.C_W_HEADING] = self.heading_weight
+        p[RO.C_GOAL_MARGIN] = self.goal_margin
+        return p
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Attributes:
+        map: cost model of the global cost-to-go field.
+        local: the local planner's search and costs.
+    """
+
+    map: MapConfig = field(default_factory=MapConfig)
+    local: LocalPlannerConfig = field(default_factory=LocalPlannerConfig)
+
+
+class _MapCache:
+    """Planning maps of recently seen worlds (worlds repeat: fixed seeds, suites, resets)."""
+
+    def __init__(self, capacity: int = 32) -> None:
+        self.capacity = capacity
+        self._items: dict[int, tuple[weakref.ref, MapConfig, PlanningMap]] = {}
+
+    def get(self, world: W.World, cfg: MapConfig) -> PlanningMap:
+        key = id(world)
+        hit = self._items.get(key)
+        if hit is not None and hit[0]() is world and hit[1] == cfg:
+            return hit[2]
+        pmap = build_planning_map(world, cfg)
+        if len(self._items) >= self.capacity:
+            self._items.pop(next(iter(self._items)))
+        self._items[key] = (weakref.ref(world), cfg, pmap)
+        return pmap
+
+
+MAP_CACHE = _MapCache()
+
+
+def _simulator_of(target: Any, index: int) -> tuple[BatchSimulator, int]:
+    """``(simulator, instance index)`` of a BatchSimulator, a VisNavEnv or a wrapped env."""
+    if isinstance(target, BatchSimulator):
+        return target, index
+    env = getattr(target, "unwrapped", target)
+    sim = getattr(env, "sim", None)
+    if not isinstance(sim, BatchSimulator):
+        raise TypeError(f"the planner needs a VisNavEnv or a BatchSimulator, got {type(target).__name__}")
+    return sim, index
+
+
+def candidate_sequences(horizon_steps: int, first_steps: int = 2,
+                        second_steps: tuple[int, ...] = (4, 10)) -> tuple[np.ndarray, np.ndarray]:
+    """The local planner's candidates: three segments each (codes, decision steps).
+
+    * every first action (held ``first_steps``), then every second action (held each of
+      ``second_steps``), then pure pursuit of the global path to the end of the horizon;
+    * every first action, then pure pursuit on the path or one lane to its left (overtaking,
+      evading oncoming traffic), the latter also after a left turn;
+    * every first action, then braking to a stop (waiting for an agent to pass).
+
+    Returns:
+        ``(codes, steps)``, both (C, 3) int64; every row's steps sum to ``horizon_steps``.
+    """
+    first = max(1, min(first_steps, horizon_steps - 2))
+    rows: list[tuple[tuple[int, int, int], tuple[int, int, int]]] = []
+    for a0, a1, k1 in itertools.product(range(N_ACTIONS), range(N_ACTIONS), second_steps):
+        k1 = min(k1, horizon_steps - first - 1)
+        rows.append(((a0, a1, RO.PURSUIT), (first, k1, horizon_steps - first - k1)))
+    rest = horizon_steps - first
+    for a0 in range(N_ACTIONS):
+        rows.append(((a0, RO.PURSUIT, RO.PURSUIT), (first, rest, 0)))
+        rows.append(((a0, RO.PURSUIT_LEFT, RO.PURSUIT_LEFT), (first, rest, 0)))
+        rows.append(((a0, BRAKE_ACTION, BRAKE_ACTION), (first, rest, 0)))
+        for a1 in (1, 3):
+            k1 = min(second_steps[0], rest - 1)
+            rows.append(((a0, a1, RO.PURSUIT_LEFT), (first, k1, rest - k1)))
+    codes = np.array([r[0] for r in rows], dtype=np.int64)
+    steps = np.array([r[1] for r in rows], dtype=np.int64)
+    return codes, steps
+
+
+class ClassicalPlanner:
+    """Global cost-to-go + dynamic-window local planner over the 6 discrete actions.
+
+    Args:
+        config: planner parameters.
+
+    Attributes:
+        planning_time: wall-clock seconds of the last decision.
+        planning_times: wall-clock seconds of every decision since construction.
+        map_time: wall-clock seconds spent building the last planning map (not part of a
+            decision; cached per world).
+        last_costs: costs of the candidates at the last decision.
+    """
+
+    def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.config = config or PlannerConfig()
+        self.planning_time = 0.0
+        self.planning_times: list[float] = []
+        self.map_time = 0.0
+        self.last_costs = np.zeros(0)
+        self._sim: BatchSimulator | None = None
+        self._index = 0
+        self._world: W.World | None = None
+        self._map: PlanningMap | None = None
+        self._prev_action = 0
+        self._last_steps = -1.0
+        self._params = self.config.local.cost_vector()
+        self._state = np.zeros(STATE_COLS)
+        self._cost = np.zeros(0)
+        self._hit = np.zeros(0)
+        self._wheel_table = np.zeros((N_ACTIONS, 2))
+        self._sequences = self._segments = np.zeros((0, 3), dtype=np.int64)
+
+    # -- binding -----------------------------------------------------------------------------
+    def reset(self, target: Any, index: int = 0) -> None:
+        """Bind to an env (``env.unwrapped`` or any wrapper) or a simulator instance and prepare
+        the current world's planning map. Call at episode start (``act`` also notices a new
+        episode or world by itself)."""
+        self._sim, self._index = _simulator_of(target, index)
+        sim = self._sim
+        self._wheel_table = discrete_wheel_table(sim.robot_cfg.v_ref)
+        horizon_steps = max(2, int(round(self.config.local.horizon_s * sim.robot_cfg.decision_hz)))
+        local = self.config.local
+        self._sequences, self._segments = candidate_sequences(horizon_steps, local.first_steps, local.second_steps)
+        self._params = self._cost_params(sim)
+        self._cost = np.zeros(len(self._sequences))
+        self._hit = np.zeros(len(self._sequences))
+        self._start_episode()
+
+    def _cost_params(self, sim: BatchSimulator) -> np.ndarray:
+        params = self.config.local.cost_vector()
+        table = self._wheel_table
+        for action, col in ((1, RO.C_KAPPA_15), (3, RO.C_KAPPA_30)):
+            vl, vr = table[action]
+            params[col] = abs((vr - vl) / sim.robot_cfg.track_width) / max(0.5 * (vl + vr), 1e-9)
+        params[RO.C_PURSUIT_OFFSET] = float(sim.worlds.road_hw[self._index, 0]) or 1.2
+        return params
+
+    def _start_episode(self) -> None:
+        sim = self._sim
+        world = sim.worlds.worlds[self._index]
+        if world is None:
+            raise RuntimeError("the simulator instance has no world loaded (reset the env first)")
+        t0 = time.perf_counter()
+        self._map = MAP_CACHE.get(world, self.config.map)
+        self.map_time = time.perf_counter() - t0
+        self._world = world
+        self._params = self._cost_params(sim)
+        self._prev_action = 0
+        self._last_steps = float(sim.robot[self._index, K.R_STEPS])
+
+    def _ensure_episode(self, target: Any, index: int | None) -> None:
+        if target is not None:
+            sim, idx = _simulator_of(target, self._index if index is None else index)
+            if sim is not self._sim or idx != self._index:
+                self.reset(sim, idx)
+                return
+        elif index is not None and index != self._index:
+            self.reset(self._sim, index)
+            return
+        if self._sim is None:
+            raise RuntimeError("call reset(env) or pass the env to act()")
+        steps = float(self._sim.robot[self._index, K.R_STEPS])
+        if self._sim.worlds.worlds[self._index] is not self._world or steps < self._last_steps:
+            self._start_episode()
+
+    # -- decisions ---------------------------------------------------------------------------
+    def act(self, target: Any = None, index: int | None = None) -> int:
+        """The planner's discrete action (0–5) for the current state of the bound instance.
+
+        Args:
+            target: optionally the env or simulator (rebinds when it differs).
+            index: instance index when ``target`` is a simulator.
+        """
+        self._ensure_episode(target, index)
+        t0 = time.perf_counter()
+        action = self._decide()
+        self.planning_time = time.perf_counter() - t0
+        self.planning_times.append(self.planning_time)
+        self._prev_action = action
+        self._last_steps = float(self._sim.robot[self._index, K.R_STEPS])
+        return action
+
+    def _decide(self) -> int:
+        sim, i, pmap, cfg = self._sim, self._index, self._map, self.config.local
+        robot = sim.robot[i]
+        state = self._state
+        state[RO.S_X], state[RO.S_Y], state[RO.S_YAW] = robot[K.R_X], robot[K.R_Y], robot[K.R_YAW]
+        state[RO.S_VL], state[RO.S_VR] = robot[K.R_VL], robot[K.R_VR]
+        state[RO.S_T], state[RO.S_TICKS], state[RO.S_STEPS] = robot[K.R_T], robot[K.R_TICKS], robot[K.R_STEPS]
+        state[RO.S_PROX] = robot[K.R_PROX]
+        agents, dyn = self._nearby_agents(robot[K.R_X], robot[K.R_Y])
+        wb = sim.worlds
+        evaluate_sequences(
+            state, sim.phys, self._wheel_table, self._sequences, self._segments, agents, dyn, len(agents),
+            wb.tracks[i], wb.track_n[i], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0],
+            pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
+            pmap.lookahead, wb.goal[i], self._params, self._cost, self._hit,
+        )
+        first = self._sequences[:, 0]
+        total = self._cost + cfg.switch_cost * (first != self._prev_action)
+        total += cfg.steer_cost * np.abs(ACTION_STEER_DEG[first]) / 30.0
+        self.last_costs = total
+        return int(first[int(np.argmin(total))])
+
+    def _nearby_agents(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        wb, i = self._sim.worlds, self._index
+        n = int(wb.obs_n[i])
+        obs = wb.obstacles[i, :n]
+        dyn = wb.dynamics[i, :n]
+        near = np.hypot(obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y) < self.config.local.agent_reach
+        keep = (dyn[:, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] != 0) & (obs[:, W.OBS_COLLIDES] != 0)
+        keep &= near
+        return np.ascontiguousarray(obs[keep]), np.ascontiguousarray(dyn[keep])
+
+    # -- introspection -----------------------------------------------------------------------
+    @property
+    def planning_map(self) -> PlanningMap | None:
+        """The current world's planning map."""
+        return self._map
+
+    def global_path(self) -> np.ndarray:
+        """(K, 2) global path from the robot's current position to the goal."""
+        if self._map is None:
+            raise RuntimeError("call reset(env) first")
+        r = self._sim.robot[self._index]
+        return descend(self._map, float(r[K.R_X]), float(r[K.R_Y]))
+
+    def planning_time_stats(self) -> dict[str, float]:
+        """Median and p95 of the per-decision planning time in milliseconds."""
+        return planning_time_stats(self.planning_times)
+
+
+def planning_time_stats(times: list[float] | np.ndarray) -> dict[str, float]:
+    """``{"planning_time_ms_median", "planning_time_ms_p95", "planning_time_ms_max"}``."""
+    if len(times) == 0:
+        return {"planning_time_ms_median": float("nan"), "planning_time_ms_p95": float("nan"),
+                "planning_time_ms_max": float("nan")}
+    ms = np.asarray(times) * 1e3
+    return {"planning_time_ms_median": float(np.median(ms)), "planning_time_ms_p95": float(np.percentile(ms, 95)),
+            "planning_time_ms_max": float(ms.max())}
+
+
+_EXPERTS: dict[int, tuple[weakref.ref, ClassicalPlanner]] = {}
+
+
+def expert_action(env: Any) -> int:
+    """The classical planner's action for ``env``'s current state (one planner per env, kept
+    between calls so its per-episode state and map cache are reused)."""
+    sim, _ = _simulator_of(env, 0)
+    hit = _EXPERTS.get(id(sim))
+    if hit is None or hit[0]() is not sim:
+        planner = ClassicalPlanner()
+        planner.reset(sim, 0)
+        _EXPERTS[id(sim)] = (weakref.ref(sim), planner)
+        for key in [k for k, (ref, _) in _EXPERTS.items() if ref() is None]:
+            del _EXPERTS[key]
+    else:
+        planner = hit[1]
+    return planner.act(sim, 0)
+
+
+class BatchExpert:
+    """Expert labels for every instance of a batched simulator (e.g. ``vector_env.sim``).
+
+    Args:
+        config: planner parameters shared by the per-instance planners.
+    """
+
+    def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.config = config
+        self._planners: list[ClassicalPlanner] = []
+
+    def actions(self, sim: BatchSimulator, mask: np.ndarray | None = None) -> np.ndarray:
+        """(N,) int64 planner actions (−1 where ``mask`` is false)."""
+        while len(self._planners) < sim.n:
+            planner = ClassicalPlanner(self.config)
+            planner.reset(sim, len(self._planners))
+            self._planners.append(planner)
+        out = np.full(sim.n, -1, dtype=np.int64)
+        for i in range(sim.n):
+            if mask is None or mask[i]:
+                out[i] = self._planners[i].act(sim, i)
+        return out
+
+
+class PlannerAgent:
+    """The classical planner behind the agent interface of SPEC §8 (``reset``, ``act``).
+
+    It is privileged, so it is bound to the env whose simulator it reads; ``obs`` is ignored.
+
+    Args:
+        env: the env the agent drives (any wrapper of a :class:`VisNavEnv`).
+        config: planner parameters.
+    """
+
+    def __init__(self, env: Any, config: PlannerConfig | None = None) -> None:
+        self.env = env
+        self.planner = ClassicalPlanner(config)
+
+    def reset(self) -> None:
+        """Call at episode start, after ``env.reset()``."""
+        self.planner.reset(self.env)
+
+    def act(self, obs: Any = None, deterministic: bool = True) -> int:
+        """The planner's action for the env's current state."""
+        del obs, deterministic
+        return self.planner.act(self.env)
+
+
+def run_planner(env_id: str, episodes: int, seed: int, out: Path | str | None = None,
+                config: PlannerConfig | None = None, **env_kwargs: Any) -> dict[str, Any]:
+    """Drive ``episodes`` episodes of ``env_id`` with the planner (no learning).
+
+    Episode ``k`` uses ``env.reset(seed=seed + k)``. With ``out`` set, writes
+    ``out/episodes.csv`` (one row per episode), ``out/summary.json`` and ``out/config.json``.
+
+    Returns:
+        ``success_rate`` and ``collision_rate`` (fractions), ``timeout_rate``, ``episodes``,
+        planning time median/p95/max in ms, ``map_time_ms_median`` and the per-episode records.
+    """
+    import gymnasium as gym
+
+    import visnav  # noqa: F401  (registers the env IDs)
+
+    env_kwargs.setdefault("width", 32)
+    env_kwargs.setdefault("height", 32)
+    env = gym.make(env_id, **env_kwargs)
+    agent = PlannerAgent(env, config)
+    records: list[dict[str, Any]] = []
+    map_times: list[float] = []
+    try:
+        for k in range(episodes):
+            records.append(_run_episode(env, agent, seed + k))
+            map_times.append(agent.planner.map_time)
+    finally:
+        env.close()
+    summary = _summarise(env_id, seed, records, agent.planner.planning_times, map_times)
+    if out is not None:
+        _write_run(Path(out), summary, records, agent.planner.config, env_kwargs)
+    summary["records"] = records
+    return summary
+
+
+def _run_episode(env: Any, agent: PlannerAgent, seed: int) -> dict[str, Any]:
+    _, info = env.reset(seed=seed)
+    agent.reset()
+    start = len(agent.planner.planning_times)
+    steps = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(agent.act())
+        steps += 1
+        if terminated or truncated:
+            break
+    times = agent.planner.planning_times[start:]
+    scenario = env.unwrapped.scenario_info()
+    return {
+        "seed": seed, "scenario_seed": scenario.get("seed"), "success": bool(info["success"]),
+        "collision": bool(info["collision"]), "collision_kind": info["collision_kind"],
+        "timeout": bool(info["timeout"]), "steps": steps, "sim_time": info["sim_time"],
+        "route_completion": info["route_completion"], "planning_time_ms_median": float(np.median(times) * 1e3),
+    }
+
+
+def _summarise(env_id: str, seed: int, records: list[dict[str, Any]], times: list[float],
+               map_times: list[float]) -> dict[str, Any]:
+    n = max(1, len(records))
+    return {
+        "env_id": env_id, "seed": seed, "episodes": len(records),
+        "success_rate": sum(r["success"] for r in records) / n,
+        "collision_rate": sum(r["collision"] for r in records) / n,
+        "timeout_rate": sum(r["timeout"] for r in records) / n,
+        "failed_seeds": [r["seed"] for r in records if not r["success"]],
+        **planning_time_stats(times),
+        "map_time_ms_median": float(np.median(map_times) * 1e3) if map_times else float("nan"),
+    }
+
+
+def _write_run(out: Path, summary: dict[str, Any], records: list[dict[str, Any]], config: PlannerConfig,
+               env_kwargs: dict[str, Any]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "episodes.csv").open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(records[0]) if records else ["seed"])
+        writer.writeheader()
+        writer.writerows(records)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "config.json").write_text(json.dumps({"planner": asdict(config), "env_kwargs": env_kwargs},
+                                                indent=2, default=str))
