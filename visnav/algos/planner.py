@@ -50,7 +50,9 @@ class LocalPlannerConfig:
         horizon_s: simulated look-ahead of every candidate, seconds.
         first_steps: decision steps the first action of a candidate is held.
         second_steps: the lengths (decision steps) tried for a candidate's second action.
-        agent_reach: moving agents farther than this (metres) are ignored for the decision.
+        creep_speed: below this speed (m/s) short repositioning candidates are added.
+        agent_reach: moving agents farther than this (metres), or farther than they and the
+            robot can close within the horizon, are ignored for the decision.
         contact_margin: extra obstacle clearance over the robot radius counted as contact.
         kerb_margin: extra kerb clearance over the robot radius counted as contact.
         proximity_margin: extra distance over the sustained-proximity rule's 0.5 m.
@@ -65,6 +67,8 @@ class LocalPlannerConfig:
         soft_kerb: kerb clearance below which a quadratic cost applies.
         kerb_weight: weight of that cost per second.
         heading_weight: cost of ending a candidate heading away from the global path.
+        blocking_cost: cost of ending a candidate stopped in the yield zone of an agent in front
+            (the agent waits for the robot, which cannot reverse: a deadlock).
         goal_margin: the goal counts as reached this much inside its radius.
         switch_cost: cost of changing the action from the previous decision (stability).
         steer_cost: cost per 30° of steering of the first action.
@@ -73,9 +77,10 @@ class LocalPlannerConfig:
     horizon_s: float = 2.67
     first_steps: int = 2
     second_steps: tuple[int, ...] = (4, 10)
+    creep_speed: float = 0.3
     agent_reach: float = 14.0
     contact_margin: float = 0.06
-    kerb_margin: float = 0.04
+    kerb_margin: float = 0.07
     proximity_margin: float = 0.08
     proximity_time_margin: float = 0.15
     collision_cost: float = 1000.0
@@ -87,6 +92,7 @@ class LocalPlannerConfig:
     soft_kerb: float = 0.45
     kerb_weight: float = 20.0
     heading_weight: float = 1.0
+    blocking_cost: float = 30.0
     goal_margin: float = 0.05
     switch_cost: float = 0.05
     steer_cost: float = 0.02
@@ -108,6 +114,7 @@ class LocalPlannerConfig:
         p[RO.C_W_KERB] = self.kerb_weight
         p[RO.C_W_HEADING] = self.heading_weight
         p[RO.C_GOAL_MARGIN] = self.goal_margin
+        p[RO.C_BLOCKING] = self.blocking_cost
         return p
 
 
@@ -155,15 +162,17 @@ def _simulator_of(target: Any, index: int) -> tuple[BatchSimulator, int]:
     return sim, index
 
 
-def candidate_sequences(horizon_steps: int, first_steps: int = 2,
-                        second_steps: tuple[int, ...] = (4, 10)) -> tuple[np.ndarray, np.ndarray]:
+def candidate_sequences(horizon_steps: int, first_steps: int = 2, second_steps: tuple[int, ...] = (4, 10),
+                        creep: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The local planner's candidates: three segments each (codes, decision steps).
 
     * every first action (held ``first_steps``), then every second action (held each of
       ``second_steps``), then pure pursuit of the global path to the end of the horizon;
     * every first action, then pure pursuit on the path or one lane to its left (overtaking,
       evading oncoming traffic), the latter also after a left turn;
-    * every first action, then braking to a stop (waiting for an agent to pass).
+    * every first action, then braking to a stop (waiting for an agent to pass);
+    * with ``creep`` (used while the robot stands), every first and second driving action,
+      then braking: short repositioning moves, e.g. out of a waiting agent's way.
 
     Returns:
         ``(codes, steps)``, both (C, 3) int64; every row's steps sum to ``horizon_steps``.
@@ -181,6 +190,10 @@ def candidate_sequences(horizon_steps: int, first_steps: int = 2,
         for a1 in (1, 3):
             k1 = min(second_steps[0], rest - 1)
             rows.append(((a0, a1, RO.PURSUIT_LEFT), (first, k1, rest - k1)))
+    if creep:
+        for a0, a1, k1 in itertools.product(range(BRAKE_ACTION), range(BRAKE_ACTION), second_steps):
+            k1 = min(k1, rest - 1)
+            rows.append(((a0, a1, BRAKE_ACTION), (first, k1, rest - k1)))
     codes = np.array([r[0] for r in rows], dtype=np.int64)
     steps = np.array([r[1] for r in rows], dtype=np.int64)
     return codes, steps
@@ -208,6 +221,7 @@ class ClassicalPlanner:
         self.last_costs = np.zeros(0)
         self._sim: BatchSimulator | None = None
         self._index = 0
+        self._horizon_s = self.config.local.horizon_s
         self._world: W.World | None = None
         self._map: PlanningMap | None = None
         self._prev_action = 0
@@ -217,7 +231,7 @@ class ClassicalPlanner:
         self._cost = np.zeros(0)
         self._hit = np.zeros(0)
         self._wheel_table = np.zeros((N_ACTIONS, 2))
-        self._sequences = self._segments = np.zeros((0, 3), dtype=np.int64)
+        self._candidates: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
 
     # -- binding -----------------------------------------------------------------------------
     def reset(self, target: Any, index: int = 0) -> None:
@@ -227,12 +241,16 @@ class ClassicalPlanner:
         self._sim, self._index = _simulator_of(target, index)
         sim = self._sim
         self._wheel_table = discrete_wheel_table(sim.robot_cfg.v_ref)
-        horizon_steps = max(2, int(round(self.config.local.horizon_s * sim.robot_cfg.decision_hz)))
+        horizon_steps = max(3, int(round(self.config.local.horizon_s * sim.robot_cfg.decision_hz)))
+        self._horizon_s = horizon_steps / sim.robot_cfg.decision_hz
         local = self.config.local
-        self._sequences, self._segments = candidate_sequences(horizon_steps, local.first_steps, local.second_steps)
-        self._params = self._cost_params(sim)
-        self._cost = np.zeros(len(self._sequences))
-        self._hit = np.zeros(len(self._sequences))
+        self._candidates = {
+            creep: candidate_sequences(horizon_steps, local.first_steps, local.second_steps, creep)
+            for creep in (False, True)
+        }
+        n_max = len(self._candidates[True][0])
+        self._cost = np.zeros(n_max)
+        self._hit = np.zeros(n_max)
         self._start_episode()
 
     def _cost_params(self, sim: BatchSimulator) -> np.ndarray:
@@ -298,15 +316,18 @@ class ClassicalPlanner:
         state[RO.S_T], state[RO.S_TICKS], state[RO.S_STEPS] = robot[K.R_T], robot[K.R_TICKS], robot[K.R_STEPS]
         state[RO.S_PROX] = robot[K.R_PROX]
         agents, dyn = self._nearby_agents(robot[K.R_X], robot[K.R_Y])
+        standing = abs(robot[K.R_VL] + robot[K.R_VR]) < 2.0 * cfg.creep_speed
+        sequences, segments = self._candidates[bool(standing)]
+        cost, hit = self._cost[: len(sequences)], self._hit[: len(sequences)]
         wb = sim.worlds
         evaluate_sequences(
-            state, sim.phys, self._wheel_table, self._sequences, self._segments, agents, dyn, len(agents),
+            state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents),
             wb.tracks[i], wb.track_n[i], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0],
             pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
-            pmap.lookahead, wb.goal[i], self._params, self._cost, self._hit,
+            pmap.lookahead, wb.goal[i], self._params, cost, hit,
         )
-        first = self._sequences[:, 0]
-        total = self._cost + cfg.switch_cost * (first != self._prev_action)
+        first = sequences[:, 0]
+        total = cost + cfg.switch_cost * (first != self._prev_action)
         total += cfg.steer_cost * np.abs(ACTION_STEER_DEG[first]) / 30.0
         self.last_costs = total
         return int(first[int(np.argmin(total))])
@@ -316,7 +337,9 @@ class ClassicalPlanner:
         n = int(wb.obs_n[i])
         obs = wb.obstacles[i, :n]
         dyn = wb.dynamics[i, :n]
-        near = np.hypot(obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y) < self.config.local.agent_reach
+        # an agent matters when it can come within reach during the horizon
+        reach = self._horizon_s * (self._sim.robot_cfg.v_ref + np.abs(dyn[:, W.DYN_SPEED])) + obs[:, W.OBS_HL] + 1.5
+        near = np.hypot(obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y) < np.minimum(reach, self.config.local.agent_reach)
         keep = (dyn[:, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] != 0) & (obs[:, W.OBS_COLLIDES] != 0)
         keep &= near
         return np.ascontiguousarray(obs[keep]), np.ascontiguousarray(dyn[keep])

@@ -1,7 +1,7 @@
 """Privileged maps of one world for the classical planner.
 
 * **Clearance grids** on the world's ground-raster lattice: the distance from a robot-centre
-  position to the nearest kerb (distance transform of the drivable ground) and to the nearest
+  position to the nearest kerb (the simulator's per-road rule) and to the nearest
   static collidable obstacle (exact signed distances to the obstacle prisms, capped).
 * **Cost-to-go field**: Dijkstra from the goal over a 0.1 m grid of robot-centre positions with
   a clearance-aware cost (keep off kerbs and obstacles, prefer the reference lane). It is the
@@ -20,10 +20,8 @@ from numba import njit
 
 from visnav.sim import world as W
 from visnav.sim.geometry import point_obstacle_distance
-from visnav.sim.scenarios import DRIVABLE_MATERIALS
 
 UNREACHABLE = 1e6  # cost-to-go of cells that cannot be reached (or are in contact)
-_DRIVABLE_LUT = np.isin(np.arange(256) & W.MAT_MASK, DRIVABLE_MATERIALS).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -109,13 +107,13 @@ def build_planning_map(world: W.World, cfg: MapConfig | None = None) -> Planning
     cfg = cfg or MapConfig()
     h, w = world.raster.shape
     x0, y0 = world.raster_origin
-    kerb = kerb_clearance_grid(world.raster, world.cell)
+    kerb = kerb_clearance_grid(world)
     static = np.full((h, w), cfg.clearance_cap)
     _static_clearance_into(static, static_obstacles(world), x0, y0, world.cell, cfg.clearance_cap)
     coarse = _coarse_lattice(world, cfg.grid_cell)
     kerb_c = resample(kerb, x0, y0, world.cell, *coarse)
     static_c = resample(static, x0, y0, world.cell, *coarse)
-    lane_c = path_distance_grid(world.path, *coarse)
+    lane_c = polyline_distance_grid(world.path, *coarse)
     costs = cell_costs(kerb_c, static_c, lane_c, cfg)
     cx0, cy0, cc, ch, cw = coarse
     gx = int((world.goal[0] - cx0) / cc)
@@ -125,12 +123,17 @@ def build_planning_map(world: W.World, cfg: MapConfig | None = None) -> Planning
     return PlanningMap((x0, y0), world.cell, kerb, static, (cx0, cy0), cc, ctg, world.goal, target)
 
 
-def kerb_clearance_grid(raster: np.ndarray, cell: float) -> np.ndarray:
-    """Distance from each cell centre to the edge of the drivable ground (kerb side), metres."""
-    drivable = cv2.LUT(raster, _DRIVABLE_LUT)
-    dist = cv2.distanceTransform(drivable, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    # the edge lies half a cell beyond the centre of the last drivable cell
-    return np.where(drivable > 0, (dist - 0.5) * cell, -cell).astype(np.float64)
+def kerb_clearance_grid(world: W.World) -> np.ndarray:
+    """Kerb clearance at each raster cell centre, metres, by the simulator's rule: the best road's
+    half-width minus the distance to its centreline (conservative at junction corners, exactly
+    like :func:`visnav.sim.kernels.kerb_clearance`). Centreline distances come from a distance
+    transform of the rasterised centreline (error ≲ 0.7 cell)."""
+    h, w = world.raster.shape
+    x0, y0 = world.raster_origin
+    best = np.full((h, w), -1e3)
+    for road, half_width in zip(world.roads, world.road_half_widths, strict=True):
+        best = np.maximum(best, half_width - polyline_distance_grid(road, x0, y0, world.cell, h, w))
+    return best
 
 
 @njit(cache=True)
@@ -212,8 +215,8 @@ def resample(grid, x0, y0, cell, cx0, cy0, ccell, ch, cw):
     return out
 
 
-def path_distance_grid(path: np.ndarray, x0: float, y0: float, cell: float, h: int, w: int) -> np.ndarray:
-    """Distance from each cell centre to the reference path polyline, metres (≈ one cell)."""
+def polyline_distance_grid(path: np.ndarray, x0: float, y0: float, cell: float, h: int, w: int) -> np.ndarray:
+    """Distance from each cell centre to a polyline (e.g. the reference path), metres (≲ 0.7 cell)."""
     mask = np.full((h, w), 255, dtype=np.uint8)
     shift = 3
     pts = np.round((path[:, :2] - np.array([x0, y0])) / cell * (1 << shift) - 0.5 * (1 << shift)).astype(np.int32)

@@ -29,8 +29,8 @@ STATE_COLS = 9
 # Cost parameter vector (filled from LocalPlannerConfig).
 (C_CONTACT_MARGIN, C_KERB_MARGIN, C_PROX_MARGIN, C_PROX_TIME_MARGIN, C_COLLISION, C_SUCCESS,
  C_SOFT_DYN, C_W_DYN, C_SOFT_STATIC, C_W_STATIC, C_SOFT_KERB, C_W_KERB, C_W_HEADING, C_GOAL_MARGIN,
- C_KAPPA_15, C_KAPPA_30, C_PURSUIT_OFFSET) = range(17)
-COST_COLS = 17
+ C_KAPPA_15, C_KAPPA_30, C_PURSUIT_OFFSET, C_BLOCKING) = range(18)
+COST_COLS = 18
 
 # Segment codes beyond the 6 discrete actions: follow the global path by pure pursuit (choosing
 # the discrete action nearest to the pursuit curvature at every decision), on it or shifted one
@@ -47,6 +47,9 @@ def _agents_clearance(agents, n, px, py):
         o = agents[j]
         if o[W.OBS_ACTIVE] == 0.0 or o[W.OBS_COLLIDES] == 0.0:
             continue
+        bound = o[W.OBS_HL] if o[W.OBS_SHAPE] == 0 else o[W.OBS_HL] + o[W.OBS_HW]
+        if math.hypot(px - o[W.OBS_X], py - o[W.OBS_Y]) - bound >= best:
+            continue  # a lower bound of the distance already beats nothing
         d = point_obstacle_distance(px, py, o)
         if d < best:
             best = d
@@ -89,6 +92,30 @@ def pursuit_action(lookahead, cx0, cy0, ccell, x, y, yaw, offset, kappa15, kappa
     if mag < 0.5 * (kappa15 + kappa30):
         return 1 if kappa > 0 else 2
     return 3 if kappa > 0 else 4
+
+
+@njit(cache=True)
+def blocked_agents(agents, n, px, py, yaw, phys):
+    """How many moving agents in front of the robot at (px, py) have it in their yield zone
+    (see :func:`visnav.sim.kernels.update_agents`): they wait for the robot, and since the
+    robot cannot reverse, a stop there can last for ever."""
+    radius = phys[K.P_RADIUS]
+    count = 0
+    for j in range(n):
+        o = agents[j]
+        if o[W.OBS_ACTIVE] == 0.0:
+            continue
+        hd = o[W.OBS_YAW]
+        ahead = (px - o[W.OBS_X]) * math.cos(hd) + (py - o[W.OBS_Y]) * math.sin(hd)
+        side = -(px - o[W.OBS_X]) * math.sin(hd) + (py - o[W.OBS_Y]) * math.cos(hd)
+        gap = phys[K.P_PED_YIELD_GAP] if o[W.OBS_KIND] == W.KIND_PEDESTRIAN else phys[K.P_YIELD_GAP]
+        if not (0.0 < ahead < o[W.OBS_HL] + radius + gap and abs(side) < o[W.OBS_HW] + radius + 0.1):
+            continue
+        # in front of the robot (within ±60° of its heading)
+        fx = (o[W.OBS_X] - px) * math.cos(yaw) + (o[W.OBS_Y] - py) * math.sin(yaw)
+        if fx > 0.5 * math.hypot(o[W.OBS_X] - px, o[W.OBS_Y] - py):
+            count += 1
+    return count
 
 
 @njit(cache=True)
@@ -223,5 +250,7 @@ def evaluate_sequences(
             cost += v_end
             if v_end < UNREACHABLE:
                 cost += params[C_W_HEADING] * _heading_cost(ctg, cx0, cy0, ccell, x, y, yaw)
+            if abs(vl + vr) < 0.2:
+                cost += params[C_BLOCKING] * blocked_agents(agents, n_agents, x, y, yaw, phys)
         out_cost[ci] = cost
         out_collision_time[ci] = hit_time
