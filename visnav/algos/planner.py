@@ -31,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from visnav.algos.planning import rollout as RO
 from visnav.algos.planning.maps import MapConfig, PlanningMap, build_planning_map, descend
 from visnav.algos.planning.rollout import COST_COLS, STATE_COLS, evaluate_sequences
-from visnav.algos.planning import rollout as RO
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION, discrete_wheel_table

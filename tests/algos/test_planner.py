@@ -1,0 +1,143 @@
+"""Classical planner: maps agree with the simulator's rules, API, and its success rate per layout."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import visnav  # noqa: F401
+from tests.conftest import obstacle_row, straight_world
+from visnav.algos.planner import (
+    BatchExpert,
+    ClassicalPlanner,
+    PlannerAgent,
+    candidate_sequences,
+    expert_action,
+    run_planner,
+)
+from visnav.algos.planning.maps import build_planning_map, descend, sample_grid
+from visnav.sim import kernels as K
+from visnav.sim import world as W
+from visnav.sim.scenarios import ScenarioSpec, generate
+
+# Fixed seeds per layout (episode k uses env.reset(seed=k)); SUCCESS_BAR is the quality bar.
+SUCCESS_BAR = 0.95
+LAYOUT_CASES = [
+    ("VisNav-Straight-v0", {"n_dynamic": 3}, range(0, 20)),
+    ("VisNav-Curve-v0", {}, range(0, 20)),
+    ("VisNav-Dense-v0", {}, range(0, 20)),
+    ("VisNav-Urban-v0", {}, range(0, 20)),
+]
+
+
+@pytest.mark.parametrize("kind", ["urban", "dense"])
+def test_clearance_grids_match_the_simulator_rules(kind):
+    world = generate(ScenarioSpec(layout_kind=kind, seed=3, obstacle_type="mixed"))
+    pmap = build_planning_map(world)
+    wb = W.WorldBatch(1)
+    wb.load(0, world)
+    static = (wb.dynamics_init[0, : wb.obs_n[0], W.DYN_MODE] == W.MODE_STATIC)
+    obstacles = np.ascontiguousarray(wb.obstacles_init[0, : wb.obs_n[0]][static])
+    rng = np.random.default_rng(0)
+    points = world.path[rng.integers(0, len(world.path), 800), :2] + rng.normal(0.0, 0.5, (800, 2))
+    for x, y in points:
+        kerb = K.kerb_clearance(wb.roads[0], wb.road_n[0], wb.road_hw[0], x, y)
+        if kerb > -0.2:
+            assert abs(sample_grid(pmap.kerb_clearance, *pmap.origin, pmap.cell, x, y) - kerb) < 0.05
+        if len(obstacles):
+            clear, _ = K.obstacle_clearance(obstacles, len(obstacles), x, y)
+            if clear < 2.5:
+                assert abs(sample_grid(pmap.static_clearance, *pmap.origin, pmap.cell, x, y) - clear) < 0.04
+
+
+def test_global_path_goes_around_a_blocking_box_and_reaches_the_goal():
+    world = straight_world(20.0, [obstacle_row(1, 8.0, 0.0, 0.4, 0.4)])
+    pmap = build_planning_map(world)
+    route = descend(pmap, *world.start[:2])
+    assert np.hypot(*(route[-1] - np.asarray(world.goal))) < 0.15
+    near_box = route[np.abs(route[:, 0] - 8.0) < 0.3]
+    assert np.all(np.abs(near_box[:, 1]) > 0.4 + 0.5)  # passes with the proximity rule's clearance
+
+
+def test_candidates_cover_the_horizon():
+    codes, steps = candidate_sequences(40, 2, (4, 10), creep=True)
+    assert codes.shape == steps.shape and codes.shape[1] == 3
+    assert np.all(steps.sum(axis=1) == 40)
+    assert set(np.unique(codes[:, 0])) == set(range(6))
+
+
+def test_planner_avoids_a_box_on_an_empty_road(make_world_env):
+    env = make_world_env(straight_world(20.0, [obstacle_row(1, 8.0, 0.0, 0.3, 0.3)]), width=32, height=32)
+    env.reset(seed=0)
+    agent = PlannerAgent(env)
+    agent.reset()
+    steps = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(agent.act(None))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert info["success"] and not info["collision"]
+    assert len(agent.planner.planning_times) == steps
+    assert agent.planner.planning_time_stats()["planning_time_ms_median"] < 10.0
+
+
+def test_works_from_a_simulator_and_index_and_labels_a_vector_env():
+    venv = gym.make_vec("VisNav-Curve-v0", num_envs=3, vectorization_mode="vector_entry_point", width=32, height=32)
+    venv.reset(seed=5)
+    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
+    expert = BatchExpert()
+    for _ in range(30):
+        actions = expert.actions(sim)
+        assert actions.shape == (3,) and actions.min() >= 0 and actions.max() <= 5
+        venv.step(actions)
+    single = ClassicalPlanner()
+    single.reset(sim, 1)
+    assert 0 <= single.act() <= 5
+    assert single.planning_time > 0.0
+    assert single.global_path().shape[1] == 2
+    venv.close()
+
+
+def test_expert_action_convenience_is_deterministic():
+    env = gym.make("VisNav-Dense-v0", width=32, height=32)
+    env.reset(seed=3)
+    first = [expert_action(env.unwrapped)]
+    for _ in range(20):
+        env.step(first[-1])
+        first.append(expert_action(env.unwrapped))
+    env.reset(seed=3)
+    again = [expert_action(env.unwrapped)]
+    for _ in range(20):
+        env.step(again[-1])
+        again.append(expert_action(env.unwrapped))
+    assert first == again
+    env.close()
+
+
+def test_run_planner_writes_a_run_dir(tmp_path):
+    result = run_planner("VisNav-Straight-v0", 2, 0, tmp_path / "run")
+    assert result["episodes"] == 2 and 0.0 <= result["success_rate"] <= 1.0
+    assert {"planning_time_ms_median", "planning_time_ms_p95", "collision_rate"} <= set(result)
+    for name in ("episodes.csv", "summary.json", "config.json"):
+        assert (tmp_path / "run" / name).exists()
+
+
+@pytest.mark.parametrize("env_id,kwargs,seeds", LAYOUT_CASES, ids=[c[0] for c in LAYOUT_CASES])
+def test_success_rate_per_layout(env_id, kwargs, seeds):
+    env = gym.make(env_id, width=32, height=32, **kwargs)
+    agent = PlannerAgent(env)
+    outcomes = {}
+    for seed in seeds:
+        env.reset(seed=seed)
+        agent.reset()
+        while True:
+            _, _, terminated, truncated, info = env.step(agent.act(None))
+            if terminated or truncated:
+                break
+        outcomes[seed] = info["success"]
+    env.close()
+    rate = sum(outcomes.values()) / len(outcomes)
+    failed = [s for s, ok in outcomes.items() if not ok]
+    assert rate >= SUCCESS_BAR, f"{env_id}: success {rate:.0%} < {SUCCESS_BAR:.0%}, failed seeds {failed}"
