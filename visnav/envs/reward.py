@@ -59,17 +59,13 @@ class RewardConfig:
 
     def vector(self) -> np.ndarray:
         """Parameter vector read by the compiled step kernel."""
-        p = np.zeros(K.REWARD_COLS)
-        p[K.RW_GOAL] = self.goal
-        p[K.RW_COLLISION] = self.collision
-        p[K.RW_PATH_BONUS] = self.path_bonus
-        p[K.RW_PATH_PENALTY] = self.path_penalty
-        p[K.RW_PATH_TIGHT] = self.path_tight
-        p[K.RW_PATH_LOOSE] = self.path_loose
-        p[K.RW_SPEED_BONUS] = self.speed_bonus
-        p[K.RW_SPEED_LOW_PEN] = self.speed_low_penalty
-        p[K.RW_SPEED_HIGH_PEN] = self.speed_high_penalty
-        p[K.RW_SPEED_LO] = self.speed_low
-        p[K.RW_SPEED_HI] = self.speed_high
-        p[K.RW_PROGRESS_SCALED] = 1.0 if self.progress_scaled else 0.0
-        return p
+        return K.pack_vector(self, _REWARD_COLUMNS, K.REWARD_COLS)
+
+
+_REWARD_COLUMNS = {
+    "goal": K.RW_GOAL, "collision": K.RW_COLLISION, "path_bonus": K.RW_PATH_BONUS,
+    "path_penalty": K.RW_PATH_PENALTY, "path_tight": K.RW_PATH_TIGHT, "path_loose": K.RW_PATH_LOOSE,
+    "speed_bonus": K.RW_SPEED_BONUS, "speed_low_penalty": K.RW_SPEED_LOW_PEN,
+    "speed_high_penalty": K.RW_SPEED_HIGH_PEN, "speed_low": K.RW_SPEED_LO, "speed_high": K.RW_SPEED_HI,
+    "progress_scaled": K.RW_PROGRESS_SCALED,
+}

@@ -52,6 +52,14 @@ KIND_KERB = 8
  C_TUNNEL_LIGHT, C_HEADLIGHT, C_HEAD_COS, C_HEAD_RANGE, C_WETNESS, C_EXPOSURE) = range(15)
 COND_COLS = 15
 
+def pack_vector(obj: object, columns: dict[str, int], size: int) -> np.ndarray:
+    """A parameter vector for the kernels: ``vec[columns[name]] = float(obj.name)``."""
+    vec = np.zeros(size)
+    for name, col in columns.items():
+        vec[col] = float(getattr(obj, name))
+    return vec
+
+
 # LLVM fast-math without the no-NaN/no-inf assumptions (misses are coded as inf).
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 

@@ -61,24 +61,17 @@ class RobotConfig:
                 raise ValueError(f"{name} must be positive")
 
     def physics_vector(self) -> np.ndarray:
-        p = np.zeros(K.PHYS_COLS)
-        p[K.P_RADIUS] = self.radius
-        p[K.P_TRACK] = self.track_width
-        p[K.P_VREF] = self.v_ref
-        p[K.P_VMAX] = self.v_max
-        p[K.P_TAU] = self.wheel_tau
-        p[K.P_ACC] = self.max_accel
-        p[K.P_PHYS_HZ] = self.physics_hz
-        p[K.P_DEC_HZ] = self.decision_hz
-        p[K.P_BATT_IDLE] = self.battery_drain_idle
-        p[K.P_BATT_SPEED] = self.battery_drain_per_mps
-        p[K.P_BATT_MIN] = self.battery_min
-        p[K.P_GOAL_R] = self.goal_radius
-        p[K.P_PROX_DIST] = self.proximity_distance
-        p[K.P_PROX_TIME] = self.proximity_time
-        p[K.P_YIELD_GAP] = self.vehicle_yield_gap
-        p[K.P_PED_YIELD_GAP] = self.pedestrian_yield_gap
-        return p
+        """Parameter vector read by the compiled step kernel."""
+        return K.pack_vector(self, _PHYSICS_COLUMNS, K.PHYS_COLS)
+
+
+_PHYSICS_COLUMNS = {
+    "radius": K.P_RADIUS, "track_width": K.P_TRACK, "v_ref": K.P_VREF, "v_max": K.P_VMAX, "wheel_tau": K.P_TAU,
+    "max_accel": K.P_ACC, "physics_hz": K.P_PHYS_HZ, "decision_hz": K.P_DEC_HZ,
+    "battery_drain_idle": K.P_BATT_IDLE, "battery_drain_per_mps": K.P_BATT_SPEED, "battery_min": K.P_BATT_MIN,
+    "goal_radius": K.P_GOAL_R, "proximity_distance": K.P_PROX_DIST, "proximity_time": K.P_PROX_TIME,
+    "vehicle_yield_gap": K.P_YIELD_GAP, "pedestrian_yield_gap": K.P_PED_YIELD_GAP,
+}
 
 
 # The 6 discrete actions: steering angle δ in degrees (positive = left) or brake.
