@@ -415,6 +415,27 @@ class BatchExpert:
         return out
 
 
+def is_deadlocked(target: Any, index: int = 0) -> bool:
+    """True when the robot stands still in the yield zone of a moving agent ahead of it
+    (anywhere in its forward half-plane).
+
+    Agents wait for a robot standing just ahead of them (see
+    :func:`visnav.sim.kernels.update_agents`) and the robot has no reverse gear, so in this
+    state neither ever moves again: an episode that times out like this was lost to the
+    scenario (a generator problem, see ``docs/planner.md``), not to a planning error.
+    """
+    sim, i = _simulator_of(target, index)
+    robot = sim.robot[i]
+    if abs(robot[K.R_VL] + robot[K.R_VR]) > 0.2:
+        return False
+    wb = sim.worlds
+    n = int(wb.obs_n[i])
+    moving = (wb.dynamics[i, :n, W.DYN_MODE] != W.MODE_STATIC) & (wb.obstacles[i, :n, W.OBS_COLLIDES] != 0)
+    agents = np.ascontiguousarray(wb.obstacles[i, :n][moving])
+    return RO.blocked_agents(agents, len(agents), robot[K.R_X], robot[K.R_Y], robot[K.R_YAW], sim.phys,
+                             0.0) > 0
+
+
 class PlannerAgent:
     """The classical planner behind the agent interface of SPEC §8 (``reset``, ``act``).
 
@@ -447,7 +468,9 @@ def run_planner(env_id: str, episodes: int, seed: int, out: Path | str | None = 
     ``out/episodes.csv`` (one row per episode), ``out/summary.json`` and ``out/config.json``.
 
     Returns:
-        ``success_rate`` and ``collision_rate`` (fractions), ``timeout_rate``, ``episodes``,
+        ``success_rate`` and ``collision_rate`` (fractions), ``timeout_rate``,
+        ``deadlock_rate`` (timeouts standing in a waiting agent's way, see
+        :func:`is_deadlocked`), ``failed_seeds``, ``episodes``,
         planning time median/p95/max in ms, ``map_time_ms_median`` and the per-episode records.
     """
     import gymnasium as gym
@@ -488,7 +511,8 @@ def _run_episode(env: Any, agent: PlannerAgent, seed: int) -> dict[str, Any]:
     return {
         "seed": seed, "scenario_seed": scenario.get("seed"), "success": bool(info["success"]),
         "collision": bool(info["collision"]), "collision_kind": info["collision_kind"],
-        "timeout": bool(info["timeout"]), "steps": steps, "sim_time": info["sim_time"],
+        "timeout": bool(info["timeout"]), "deadlock": bool(info["timeout"]) and is_deadlocked(env),
+        "steps": steps, "sim_time": info["sim_time"],
         "route_completion": info["route_completion"], "planning_time_ms_median": float(np.median(times) * 1e3),
     }
 
@@ -501,6 +525,7 @@ def _summarise(env_id: str, seed: int, records: list[dict[str, Any]], times: lis
         "success_rate": sum(r["success"] for r in records) / n,
         "collision_rate": sum(r["collision"] for r in records) / n,
         "timeout_rate": sum(r["timeout"] for r in records) / n,
+        "deadlock_rate": sum(r["deadlock"] for r in records) / n,
         "failed_seeds": [r["seed"] for r in records if not r["success"]],
         **planning_time_stats(times),
         "map_time_ms_median": float(np.median(map_times) * 1e3) if map_times else float("nan"),

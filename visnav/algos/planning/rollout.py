@@ -95,7 +95,7 @@ def pursuit_action(lookahead, cx0, cy0, ccell, x, y, yaw, offset, kappa15, kappa
 
 
 @njit(cache=True)
-def blocked_agents(agents, n, px, py, yaw, phys):
+def blocked_agents(agents, n, px, py, yaw, phys, front_cos=0.5):
     """How many moving agents in front of the robot at (px, py) have it in their yield zone
     (see :func:`visnav.sim.kernels.update_agents`): they wait for the robot, and since the
     robot cannot reverse, a stop there can last for ever."""
@@ -111,9 +111,9 @@ def blocked_agents(agents, n, px, py, yaw, phys):
         gap = phys[K.P_PED_YIELD_GAP] if o[W.OBS_KIND] == W.KIND_PEDESTRIAN else phys[K.P_YIELD_GAP]
         if not (0.0 < ahead < o[W.OBS_HL] + radius + gap and abs(side) < o[W.OBS_HW] + radius + 0.1):
             continue
-        # in front of the robot (within ±60° of its heading)
+        # in front of the robot (within ±acos(front_cos) of its heading; ±60° by default)
         fx = (o[W.OBS_X] - px) * math.cos(yaw) + (o[W.OBS_Y] - py) * math.sin(yaw)
-        if fx > 0.5 * math.hypot(o[W.OBS_X] - px, o[W.OBS_Y] - py):
+        if fx > front_cos * math.hypot(o[W.OBS_X] - px, o[W.OBS_Y] - py):
             count += 1
     return count
 
