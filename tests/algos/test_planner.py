@@ -23,11 +23,9 @@ from visnav.sim import world as W
 from visnav.sim.scenarios import ScenarioSpec, generate
 
 # Fixed seeds per layout (episode k uses env.reset(seed=k)); SUCCESS_BAR is the quality bar.
-# Episodes that time out in a deadlock with a waiting agent (a generator problem: agents wait
-# for the robot for ever and the robot cannot reverse, see docs/planner.md) are reported and
-# capped, but not counted against the planner.
+# Every failure counts: agents that wait for the robot sidestep it after a while, so no
+# instance can trap a robot that stands still.
 SUCCESS_BAR = 0.95
-MAX_DEADLOCK_RATE = 0.1
 LAYOUT_CASES = [
     ("VisNav-Straight-v0", {"n_dynamic": 3}, range(0, 20)),
     ("VisNav-Curve-v0", {}, range(0, 20)),
@@ -142,11 +140,8 @@ def test_success_rate_per_layout(env_id, kwargs, seeds):
             if terminated or truncated:
                 break
         assert not info["collision"], f"{env_id} seed {seed}: collision with {info['collision_kind']}"
-        outcomes[seed] = "success" if info["success"] else "deadlock" if is_deadlocked(env) else "failure"
+        outcomes[seed] = "success" if info["success"] else "deadlock" if is_deadlocked(env) else "timeout"
     env.close()
-    deadlocks = [s for s, o in outcomes.items() if o == "deadlock"]
-    failures = [s for s, o in outcomes.items() if o == "failure"]
-    fair = len(outcomes) - len(deadlocks)
-    rate = (fair - len(failures)) / fair
-    assert len(deadlocks) / len(outcomes) <= MAX_DEADLOCK_RATE, f"{env_id}: deadlocked seeds {deadlocks}"
+    failures = {s: o for s, o in outcomes.items() if o != "success"}
+    rate = 1.0 - len(failures) / len(outcomes)
     assert rate >= SUCCESS_BAR, f"{env_id}: success {rate:.0%} < {SUCCESS_BAR:.0%}, failed seeds {failures}"

@@ -52,7 +52,8 @@ def test_cte_on_curved_path_is_radial_offset(radius, offset):
 def test_cte_equals_lateral_coordinate_property(x, y):
     _, s, cte = project_on_path(STRAIGHT, len(STRAIGHT), x, y, int(x / 0.1), 20)
     assert cte == pytest.approx(y, abs=1e-9)
-    assert s == pytest.approx(x, abs=1e-9)
+    # at a vertex two segments tie to within rounding; the foot point is then off by ~1e-8
+    assert s == pytest.approx(x, abs=1e-6)
     assert lateral_to_polyline(STRAIGHT, len(STRAIGHT), x, y) == pytest.approx(abs(y), abs=1e-9)
 
 

@@ -63,6 +63,12 @@ def pack_vector(obj: object, columns: dict[str, int], size: int) -> np.ndarray:
 # LLVM fast-math without the no-NaN/no-inf assumptions (misses are coded as inf).
 _FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
+# Moving agents that wait for the robot this long sidestep it (see update_agents).
+AGENT_WAIT_LIMIT = 3.0
+SIDESTEP_SPEED = 0.5
+VEHICLE_SIDESTEP = 1.3
+PEDESTRIAN_SIDESTEP = 1.0
+
 # State vector scales (see docs/observation.md).
 GOAL_SCALE = 20.0
 YAW_RATE_SCALE = 2.0
@@ -123,10 +129,15 @@ def _track_point(track, n, s):
 
 @njit(cache=True)
 def update_agents(obstacles, dynamics, n_obs, tracks, track_n, t, dt, rx, ry, phys):
-    """Advance moving agents by ``dt``: pedestrians walk back and forth along their crossing
-    line, vehicles follow their lane (with a scheduled smooth lane change) and leave at its end.
-    Both wait while the robot stands just ahead of them, so an agent never drives into a robot
-    that is standing still."""
+    """Advance moving agents by ``dt``.
+
+    Pedestrians walk back and forth along their crossing line; vehicles follow their lane with
+    an optional smooth lane change (permanent, or a swerve that returns after a hold time) and
+    leave at its end. An agent waits while the robot stands just ahead of it (within the
+    proximity distance of its path), and nothing of it moves while it waits, so it never drives
+    into a standing robot nor grazes it for long. After waiting ``AGENT_WAIT_LIMIT`` seconds it
+    sidesteps away from the robot (vehicles up to a lane, pedestrians up to a metre), passes, and
+    drifts back once the robot is behind it, so a robot without a reverse gear is never trapped."""
     radius = phys[P_RADIUS]
     for j in range(n_obs):
         d = dynamics[j]
@@ -145,9 +156,24 @@ def update_agents(obstacles, dynamics, n_obs, tracks, track_n, t, dt, rx, ry, ph
             ahead = (rx - o[W.OBS_X]) * math.cos(hd) + (ry - o[W.OBS_Y]) * math.sin(hd)
             side = -(rx - o[W.OBS_X]) * math.sin(hd) + (ry - o[W.OBS_Y]) * math.cos(hd)
             gap = phys[P_PED_YIELD_GAP] if mode == W.MODE_PEDESTRIAN else phys[P_YIELD_GAP]
-            blocked = 0.0 < ahead < o[W.OBS_HL] + radius + gap and abs(side) < o[W.OBS_HW] + radius + 0.1
-            if not blocked:
+            half_width = o[W.OBS_HW] + radius + phys[P_PROX_DIST] + 0.05
+            blocked = 0.0 < ahead < o[W.OBS_HL] + radius + gap and abs(side) < half_width
+            if blocked:
+                d[W.DYN_WAIT] += dt
+                if d[W.DYN_WAIT] > AGENT_WAIT_LIMIT:
+                    # sidestep away from the robot (sign in the track frame)
+                    away = -1.0 if side > 0.0 else 1.0
+                    if d[W.DYN_DIR] < 0.0:
+                        away = -away
+                    limit = PEDESTRIAN_SIDESTEP if mode == W.MODE_PEDESTRIAN else VEHICLE_SIDESTEP
+                    d[W.DYN_BYPASS] = min(max(d[W.DYN_BYPASS] + away * SIDESTEP_SPEED * dt, -limit), limit)
+            else:
+                d[W.DYN_WAIT] = 0.0
                 d[W.DYN_S] += d[W.DYN_DIR] * d[W.DYN_SPEED] * dt
+                d[W.DYN_CLOCK] += dt
+                if d[W.DYN_BYPASS] != 0.0 and ahead < -(o[W.OBS_HL] + radius + 1.0):
+                    back = min(abs(d[W.DYN_BYPASS]), SIDESTEP_SPEED * dt)
+                    d[W.DYN_BYPASS] -= back if d[W.DYN_BYPASS] > 0.0 else -back
         if mode == W.MODE_PEDESTRIAN:
             if d[W.DYN_S] >= length:
                 d[W.DYN_S] = length
@@ -159,11 +185,17 @@ def update_agents(obstacles, dynamics, n_obs, tracks, track_n, t, dt, rx, ry, ph
             o[W.OBS_ACTIVE] = 0.0
             continue
         lat = d[W.DYN_LAT_FROM]
-        if d[W.DYN_CHANGE_DUR] > 0.0:
-            a = (t - d[W.DYN_CHANGE_T0]) / d[W.DYN_CHANGE_DUR]
-            a = min(max(a, 0.0), 1.0)
+        dur = d[W.DYN_CHANGE_DUR]
+        if dur > 0.0:
+            clock = d[W.DYN_CLOCK]
+            a = min(max((clock - d[W.DYN_CHANGE_T0]) / dur, 0.0), 1.0)
+            hold = d[W.DYN_HOLD]
+            if hold >= 0.0:
+                # a swerve: back to the original lane after the hold time
+                a -= min(max((clock - d[W.DYN_CHANGE_T0] - dur - hold) / dur, 0.0), 1.0)
             a = a * a * (3.0 - 2.0 * a)
             lat = d[W.DYN_LAT_FROM] + (d[W.DYN_LAT_TO] - d[W.DYN_LAT_FROM]) * a
+        lat += d[W.DYN_BYPASS]
         d[W.DYN_LAT] = lat
         x, y, h = _track_point(tr, n, d[W.DYN_S])
         o[W.OBS_X] = x - math.sin(h) * lat

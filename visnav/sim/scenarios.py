@@ -152,10 +152,13 @@ class _Builder:
         d[W.DYN_SPEED] = speed
         d[W.DYN_DIR] = 1.0
         d[W.DYN_START_T] = start_t
+        d[W.DYN_HOLD] = -1.0
         self._place(j)
 
     def add_vehicle(self, track: np.ndarray, speed: float, s0: float, lat_from: float, lat_to: float,
-                    change_t0: float, change_dur: float) -> None:
+                    change_t0: float, change_dur: float, hold: float = -1.0) -> None:
+        """A vehicle on ``track``; ``hold`` ≥ 0 makes its lane change a swerve that returns after
+        ``hold`` seconds (oncoming vehicles swerve, they do not stay in the robot's lane)."""
         k = len(self.tracks)
         self.tracks.append(track)
         rgb = _VEHICLE_COLOURS[int(self.rng.integers(len(_VEHICLE_COLOURS)))]
@@ -172,6 +175,7 @@ class _Builder:
         d[W.DYN_CHANGE_T0] = change_t0
         d[W.DYN_CHANGE_DUR] = change_dur
         d[W.DYN_LAT] = lat_from
+        d[W.DYN_HOLD] = hold
         self._place(j)
 
     def _place(self, j: int) -> None:
@@ -325,8 +329,10 @@ def _place_moving(b: _Builder, lane: np.ndarray, road: np.ndarray, route_len: fl
                 lat = -b.hw / 2.0
             change = b.rng.random() < 0.5
             lat_to = -lat if change else lat
+            change_dur = float(b.rng.uniform(1.5, 3.0)) if change else 0.0
+            # oncoming swerves hold as long as the change took (no extra draw: worlds stay as before)
             b.add_vehicle(track, speed, s0, lat, lat_to, change_t0=float(b.rng.uniform(1.0, 8.0)),
-                          change_dur=float(b.rng.uniform(1.5, 3.0)) if change else 0.0)
+                          change_dur=change_dur, hold=change_dur if oncoming else -1.0)
         del k
 
 
@@ -389,8 +395,10 @@ def _urban(b: _Builder, length: float) -> tuple[np.ndarray, np.ndarray]:
         else:
             track = road
             s0 = float(b.rng.uniform(14.0, max(15.0, length * 0.7)))
-        b.add_vehicle(track, float(b.rng.uniform(1.0, 2.2)), s0, -b.hw / 2.0, b.hw / 2.0,
-                      float(b.rng.uniform(1.0, 8.0)), float(b.rng.uniform(1.5, 3.0)))
+        speed = float(b.rng.uniform(1.0, 2.2))
+        t0 = float(b.rng.uniform(1.0, 8.0))
+        dur = float(b.rng.uniform(1.5, 3.0))
+        b.add_vehicle(track, speed, s0, -b.hw / 2.0, b.hw / 2.0, t0, dur, hold=dur if oncoming else -1.0)
     return lane, road
 
 

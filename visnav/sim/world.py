@@ -33,7 +33,10 @@ STATIC_KINDS = ("box", "cone", "barrier", "wall", "parked_vehicle")
 # Moving-agent table columns (one row per obstacle row; mode 0 = static).
 DYN_MODE, DYN_TRACK, DYN_S, DYN_SPEED, DYN_DIR, DYN_LAT_FROM, DYN_LAT_TO = range(7)
 DYN_CHANGE_T0, DYN_CHANGE_DUR, DYN_START_T, DYN_LAT = range(7, 11)
-DYN_COLS = 11
+# agent state: moving time (lane-change schedule clock), waiting time, sidestep offset; and the
+# hold time of a swerve (< 0: the lane change is permanent)
+DYN_CLOCK, DYN_WAIT, DYN_BYPASS, DYN_HOLD = range(11, 15)
+DYN_COLS = 15
 MODE_STATIC, MODE_PEDESTRIAN, MODE_VEHICLE = 0, 1, 2
 
 # Ground materials (raster low bits); ROOF_BIT marks cells under a tunnel roof.
