@@ -1,0 +1,63 @@
+"""Options every algorithm shares; each algorithm's config dataclass extends :class:`CommonConfig`.
+
+CleanRL style: a plain ``@dataclass`` whose fields each carry a docstring. Build one from YAML or
+flags with :func:`visnav.config.from_dict` (unknown keys raise ``ConfigError`` naming the key).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from visnav.config import ConfigError
+
+
+@dataclass
+class CommonConfig:
+    """Run-level options of every ``visnav train`` algorithm."""
+
+    env_id: str = "VisNav-Straight-v0"
+    """Gymnasium ID (``VisNav-*-v0``, ``CartPole-v1``, ...) or ``module:EnvId`` (the module is imported first)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for ``gymnasium.make`` / ``make_vec`` (e.g. ``{width: 32, height: 32}``)."""
+    total_steps: int = 1_000_000
+    """Environment steps to train for (summed over the parallel envs)."""
+    seed: int = 0
+    """Seeds torch, NumPy, Python's ``random`` and the training envs (env i gets ``seed + i``)."""
+    num_envs: int = 16
+    """Parallel environment instances."""
+    vectorization: str = "auto"
+    """``auto`` (the env's native batched vector env when it autoresets on the same step, else ``sync``),
+    ``native``, ``sync`` (in-process loop) or ``async`` (one subprocess per env, for heavy third-party envs)."""
+    encoder: str = "paper_cnn"
+    """Image encoder (``paper_cnn``, ``res_attn``, ``res_attn_lite``, ``transformer``); vector
+    observations always use the MLP encoder."""
+    torch_threads: int = 2
+    """``torch.set_num_threads`` for the run (2 = both cores of the reference machine)."""
+    eval_every: int = 50_000
+    """Greedy evaluation on held-out seeds every this many env steps (0 = only at the end)."""
+    eval_episodes: int = 16
+    """Episodes per evaluation (run in parallel, one episode per instance, so short failures do not bias it)."""
+    eval_seed: int = 1_000_000
+    """First seed of the evaluation envs; training envs use ``seed ...seed + num_envs - 1`` and draw every
+    further episode from those streams, so evaluation scenes are held out."""
+    eval_env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Extra kwargs for the evaluation env (``VisNav-Suite-v0`` evaluates on ``split: test`` unless set here)."""
+    checkpoint_every: int = 100_000
+    """Checkpoint every this many env steps (and always at the end)."""
+    keep_checkpoints: int = 3
+    """Keep the newest this many checkpoints (older ones are deleted)."""
+    log_every: int = 2_000
+    """Write ``charts/SPS`` and the latest losses every this many env steps."""
+    progress: bool = True
+    """Show a tqdm progress bar."""
+
+    def __post_init__(self) -> None:
+        for name in ("total_steps", "num_envs", "eval_episodes", "keep_checkpoints", "torch_threads"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name}: must be at least 1, got {getattr(self, name)}")
+        for name in ("eval_every", "checkpoint_every", "log_every"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name}: must not be negative")
+        if self.vectorization not in ("auto", "native", "sync", "async"):
+            raise ConfigError(f"vectorization: {self.vectorization!r} is not one of auto, native, sync, async")

@@ -1,0 +1,97 @@
+"""Run logging: TensorBoard (``SummaryWriter``), a long-format metrics CSV and a tqdm progress bar.
+
+Metric names follow CleanRL: ``charts/SPS``, ``charts/episodic_return``, ``charts/episodic_length``,
+``charts/success_rate`` (training episodes), ``eval/success_rate``, ``eval/episodic_return`` (greedy,
+held-out seeds), ``losses/...`` and ``charts/learning_rate``, ``charts/epsilon``.
+The CSV has one row per value (``step, wall_time, name, value``), so columns never change and a
+resumed run appends to the same file.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+
+class RunLogger:
+    """Writes scalars to TensorBoard and ``metrics.csv``, aggregates episodes, drives the progress bar.
+
+    Args:
+        out: the run folder (``tb/`` and ``metrics.csv`` are created in it).
+        total_steps: env steps of the whole run (for the progress bar).
+        start_step: env steps already done (resume).
+        progress: show a tqdm bar on stderr.
+    """
+
+    def __init__(self, out: str | Path, total_steps: int, start_step: int = 0, progress: bool = True) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        out = Path(out)
+        self.writer = SummaryWriter(str(out / "tb"))
+        path = out / "metrics.csv"
+        new = not path.exists()
+        self._csv_file = path.open("a", newline="")
+        self._csv = csv.writer(self._csv_file)
+        if new:
+            self._csv.writerow(["step", "wall_time", "name", "value"])
+        self._bar = tqdm(total=total_steps, initial=start_step, unit="step", dynamic_ncols=True,
+                         disable=not progress, smoothing=0.05)
+        self._episodes: list[tuple[float, int, bool | None]] = []
+        self._last_time = time.perf_counter()
+        self._last_step = start_step
+        self._bar_step = start_step
+        self.latest: dict[str, float] = {}
+
+    def scalar(self, name: str, value: float, step: int) -> None:
+        """Records one value (TensorBoard + CSV)."""
+        value = float(value)
+        self.latest[name] = value
+        self.writer.add_scalar(name, value, step)
+        self._csv.writerow([step, f"{time.time():.3f}", name, repr(value)])
+
+    def scalars(self, values: dict[str, float], step: int) -> None:
+        """Records several values."""
+        for name, value in values.items():
+            self.scalar(name, value, step)
+
+    def episode(self, ret: float, length: int, success: bool | None) -> None:
+        """Adds one finished training episode (aggregated until the next :meth:`log_window`)."""
+        self._episodes.append((ret, length, success))
+
+    def progress(self, step: int) -> None:
+        """Moves the progress bar to ``step``."""
+        if step > self._bar_step:
+            self._bar.update(step - self._bar_step)
+            self._bar_step = step
+
+    def log_window(self, step: int) -> dict[str, float]:
+        """Writes ``charts/SPS`` and the episode means since the last call; returns what it wrote."""
+        now = time.perf_counter()
+        values: dict[str, float] = {}
+        if step > self._last_step:
+            values["charts/SPS"] = (step - self._last_step) / max(now - self._last_time, 1e-9)
+        if self._episodes:
+            rets, lens, succ = zip(*self._episodes, strict=True)
+            values["charts/episodic_return"] = sum(rets) / len(rets)
+            values["charts/episodic_length"] = sum(lens) / len(lens)
+            known = [s for s in succ if s is not None]
+            if known:
+                values["charts/success_rate"] = sum(known) / len(known)
+            self._episodes.clear()
+        self.scalars(values, step)
+        self._last_time, self._last_step = now, step
+        shown = {k.split("/")[-1]: v for k, v in self.latest.items()
+                 if k in ("charts/SPS", "charts/episodic_return", "charts/success_rate", "eval/success_rate")}
+        self._bar.set_postfix({k: (f"{v:.3g}" if math.isfinite(v) else v) for k, v in shown.items()}, refresh=False)
+        self._csv_file.flush()
+        return values
+
+    def close(self) -> None:
+        """Flushes and closes the writers and the bar."""
+        self._bar.close()
+        self.writer.close()
+        self._csv_file.close()

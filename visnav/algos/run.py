@@ -1,0 +1,107 @@
+"""The run a learner trains in: folder, logger, schedules, evaluation and checkpoints.
+
+:func:`visnav.train.train` creates a :class:`Run` and hands it to the algorithm's
+``train(cfg, run)``. The algorithm only decides *what* to save (its tensors and counters); the
+run decides where, when and how (atomically, with the resolved config and RNG states).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from visnav.algos.checkpoint import latest_checkpoint, load_checkpoint, rng_state, save_checkpoint
+from visnav.algos.config import CommonConfig
+from visnav.algos.envs import eval_env_kwargs
+from visnav.algos.evaluation import ActFn, Evaluator
+from visnav.algos.logger import RunLogger
+from visnav.config import to_dict
+
+
+@dataclass
+class Every:
+    """Fires when the step counter crosses the next multiple of ``every`` (``every = 0``: never)."""
+
+    every: int
+    next_at: int = 0
+
+    def __post_init__(self) -> None:
+        self.next_at = self.every
+
+    def start_at(self, step: int) -> Every:
+        """Sets the next firing to the first multiple of ``every`` after ``step`` (for resume)."""
+        if self.every:
+            self.next_at = (step // self.every + 1) * self.every
+        return self
+
+    def __call__(self, step: int) -> bool:
+        if not self.every or step < self.next_at:
+            return False
+        self.next_at = (step // self.every + 1) * self.every
+        return True
+
+
+class Run:
+    """One training run.
+
+    Args:
+        algo: algorithm name (``improved-reinforce``, ...).
+        cfg: the resolved config.
+        out: the run folder.
+        resume: continue from the newest checkpoint in ``out/checkpoints``.
+
+    Attributes:
+        start_step: env steps already done (0 for a fresh run).
+        restored: ``(tensors, meta)`` of the checkpoint resumed from, else ``None``.
+    """
+
+    def __init__(self, algo: str, cfg: CommonConfig, out: str | Path, resume: bool = False) -> None:
+        self.algo, self.cfg, self.out = algo, cfg, Path(out)
+        self.ckpt_dir = self.out / "checkpoints"
+        self.restored: tuple[dict[str, torch.Tensor], dict[str, Any]] | None = None
+        self.start_step = 0
+        if resume and latest_checkpoint(self.ckpt_dir) is not None:
+            self.restored = load_checkpoint(self.ckpt_dir)
+            self.start_step = int(self.restored[1]["step"])
+        self.logger = RunLogger(self.out, cfg.total_steps, self.start_step, cfg.progress)
+        self.eval_due = Every(cfg.eval_every).start_at(self.start_step)
+        self.ckpt_due = Every(cfg.checkpoint_every).start_at(self.start_step)
+        self.log_due = Every(cfg.log_every).start_at(self.start_step)
+        self._evaluator: Evaluator | None = None
+        self.last_eval: dict[str, float] = {}
+
+    @property
+    def env_seed(self) -> int:
+        """Seed for the training envs' reset: ``seed`` for a fresh run, shifted on resume so that a
+        resumed run does not replay the scenes it already trained on."""
+        return self.cfg.seed + self.start_step
+
+    def evaluate(self, step: int, act: ActFn) -> dict[str, float]:
+        """Greedy evaluation on the held-out seeds; logs ``eval/...`` and returns the figures."""
+        if self._evaluator is None:
+            kwargs = eval_env_kwargs(self.cfg.env_id, self.cfg.env_kwargs, self.cfg.eval_env_kwargs)
+            self._evaluator = Evaluator(self.cfg.env_id, kwargs, self.cfg.eval_episodes, self.cfg.eval_seed,
+                                        self.cfg.vectorization)
+        result = self._evaluator(act)
+        self.logger.scalars({f"eval/{k}": v for k, v in result.items() if np.isfinite(v)}, step)
+        self.last_eval = result
+        return result
+
+    def save(self, step: int, tensors: dict[str, torch.Tensor], meta: dict[str, Any] | None = None,
+             generator: np.random.Generator | None = None) -> Path:
+        """Checkpoints ``tensors`` plus the config, RNG states and ``meta`` at ``step``."""
+        rng_tensors, rng_meta = rng_state(generator)
+        full_meta = {"algo": self.algo, "config": to_dict(self.cfg), "rng": rng_meta, **(meta or {})}
+        path = save_checkpoint(self.ckpt_dir, step, {**tensors, **rng_tensors}, full_meta, self.cfg.keep_checkpoints)
+        self.logger.writer.flush()
+        return path
+
+    def close(self) -> None:
+        """Closes the logger and the evaluation env."""
+        self.logger.close()
+        if self._evaluator is not None:
+            self._evaluator.close()
