@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from visnav.commands import CLIError
 from visnav.config import ConfigError
 
-VERBS = ("visnav.commands.bench", "visnav.commands.demo", "visnav.commands.scenarios")
+VERBS = ("visnav.commands.bench", "visnav.commands.demo", "visnav.commands.scenarios", "visnav.commands.train")
 
 
 class _Parser(argparse.ArgumentParser):

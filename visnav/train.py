@@ -15,7 +15,6 @@ and ``checkpoints/``.
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import inspect
 import json
 import platform
@@ -29,29 +28,11 @@ import numpy as np
 import torch
 import yaml
 
+from visnav.algos import ALGORITHMS, available_algorithms
+from visnav.algos import PLANNER_MODULE as _PLANNER
 from visnav.algos.checkpoint import latest_checkpoint
 from visnav.algos.config import CommonConfig
 from visnav.config import ConfigError, from_dict, load_yaml, to_dict
-
-#: algorithm name → module in visnav.algos
-ALGORITHMS = {
-    "improved-reinforce": "visnav.algos.improved_reinforce",
-    "reinforce": "visnav.algos.reinforce",
-    "ppo": "visnav.algos.ppo",
-    "sac": "visnav.algos.sac",
-    "ddpg": "visnav.algos.ddpg",
-    "dqn": "visnav.algos.dqn",
-    "transformer-ppo": "visnav.algos.transformer_ppo",
-}
-_PLANNER = "visnav.algos.planner"
-
-
-def available_algorithms() -> list[str]:
-    """Algorithm names ``visnav train --algo`` accepts (``planner`` when its module is installed)."""
-    names = list(ALGORITHMS)
-    if importlib.util.find_spec(_PLANNER) is not None:
-        names.append("planner")
-    return names
 
 
 def config_class(algo: str) -> type[CommonConfig]:
@@ -157,7 +138,9 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
     run = Run(algo, cfg, out, resume=resume)
     try:
         if algo == "planner":
-            fn = importlib.import_module(_PLANNER).train_planner
+            fn = getattr(importlib.import_module(_PLANNER), "train_planner", None)
+            if fn is None:
+                raise ConfigError(f"algo: {_PLANNER} has no train_planner(cfg) yet")
             result = fn(cfg, run) if len(inspect.signature(fn).parameters) > 1 else fn(cfg)
         else:
             result = importlib.import_module(ALGORITHMS[algo]).train(cfg, run)

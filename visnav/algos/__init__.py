@@ -1,1 +1,33 @@
+"""Learning algorithms: the paper's improved REINFORCE, classic REINFORCE and SB3 baselines (SPEC §5).
 
+Each algorithm is one module with a ``Config`` dataclass and ``train(cfg, run)``; train them with
+:func:`visnav.train.train` or ``visnav train --algo NAME``. This package's ``__init__`` stays free of
+heavy imports so that the CLI can list the algorithms cheaply.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+#: algorithm name → module in visnav.algos
+ALGORITHMS = {
+    "improved-reinforce": "visnav.algos.improved_reinforce",
+    "reinforce": "visnav.algos.reinforce",
+    "ppo": "visnav.algos.ppo",
+    "sac": "visnav.algos.sac",
+    "ddpg": "visnav.algos.ddpg",
+    "dqn": "visnav.algos.dqn",
+    "transformer-ppo": "visnav.algos.transformer_ppo",
+}
+PLANNER_MODULE = "visnav.algos.planner"
+
+
+def available_algorithms() -> list[str]:
+    """Names ``visnav train --algo`` accepts (``planner`` when :mod:`visnav.algos.planner` exists)."""
+    names = list(ALGORITHMS)
+    if importlib.util.find_spec(PLANNER_MODULE) is not None:
+        names.append("planner")
+    return names
+
+
+__all__ = ["ALGORITHMS", "PLANNER_MODULE", "available_algorithms"]

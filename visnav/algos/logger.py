@@ -38,8 +38,9 @@ class RunLogger:
         self._csv = csv.writer(self._csv_file)
         if new:
             self._csv.writerow(["step", "wall_time", "name", "value"])
-        self._bar = tqdm(total=total_steps, initial=start_step, unit="step", dynamic_ncols=True,
-                         disable=not progress, smoothing=0.05)
+        self._bar_args = {"total": total_steps, "initial": start_step, "unit": "step", "dynamic_ncols": True,
+                          "disable": not progress, "smoothing": 0.05}
+        self._bar: tqdm | None = None  # created on the first progress() so that early errors print alone
         self._episodes: list[tuple[float, int, bool | None]] = []
         self._last_time = time.perf_counter()
         self._last_step = start_step
@@ -64,6 +65,8 @@ class RunLogger:
 
     def progress(self, step: int) -> None:
         """Moves the progress bar to ``step``."""
+        if self._bar is None:
+            self._bar = tqdm(**self._bar_args)
         if step > self._bar_step:
             self._bar.update(step - self._bar_step)
             self._bar_step = step
@@ -86,12 +89,14 @@ class RunLogger:
         self._last_time, self._last_step = now, step
         shown = {k.split("/")[-1]: v for k, v in self.latest.items()
                  if k in ("charts/SPS", "charts/episodic_return", "charts/success_rate", "eval/success_rate")}
-        self._bar.set_postfix({k: (f"{v:.3g}" if math.isfinite(v) else v) for k, v in shown.items()}, refresh=False)
+        if self._bar is not None:
+            self._bar.set_postfix({k: (f"{v:.3g}" if math.isfinite(v) else v) for k, v in shown.items()}, refresh=False)
         self._csv_file.flush()
         return values
 
     def close(self) -> None:
         """Flushes and closes the writers and the bar."""
-        self._bar.close()
+        if self._bar is not None:
+            self._bar.close()
         self.writer.close()
         self._csv_file.close()

@@ -73,6 +73,7 @@ class Run:
         self.log_due = Every(cfg.log_every).start_at(self.start_step)
         self._evaluator: Evaluator | None = None
         self.last_eval: dict[str, float] = {}
+        self._last_eval_step = -1
 
     @property
     def env_seed(self) -> int:
@@ -86,7 +87,10 @@ class Run:
             kwargs = eval_env_kwargs(self.cfg.env_id, self.cfg.env_kwargs, self.cfg.eval_env_kwargs)
             self._evaluator = Evaluator(self.cfg.env_id, kwargs, self.cfg.eval_episodes, self.cfg.eval_seed,
                                         self.cfg.vectorization)
+        if step == self._last_eval_step:  # e.g. the final evaluation right after a periodic one
+            return self.last_eval
         result = self._evaluator(act)
+        self._last_eval_step = step
         self.logger.scalars({f"eval/{k}": v for k, v in result.items() if np.isfinite(v)}, step)
         self.last_eval = result
         return result

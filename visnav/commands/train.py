@@ -1,0 +1,80 @@
+"""``visnav train``: train a policy (SPEC §8).
+
+    visnav train --algo improved-reinforce --env VisNav-Straight-v0 --steps 200000 --seed 0 --out runs/ir
+    visnav train --algo ppo --env CartPole-v1 --steps 100000 --out runs/ppo --set env_kwargs={}
+    visnav train --algo improved-reinforce --out runs/ir --resume --steps 400000   # continue, extend
+
+Precedence: the algorithm's defaults < ``--config FILE`` < ``--set KEY=VALUE`` < the named flags.
+With ``--resume`` the run's saved ``config.yaml`` replaces the defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import yaml
+
+from visnav.commands import CLIError
+
+
+def _parse_set(items: list[str]) -> dict:
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise CLIError(f"--set expects KEY=VALUE, got {item!r}")
+        key, raw = item.split("=", 1)
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise CLIError(f"--set {key}: cannot parse {raw!r}") from exc
+        node = out
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def _run(args: argparse.Namespace) -> None:
+    from visnav.train import train
+
+    overrides = _parse_set(args.set or [])
+    flags = {"env_id": args.env, "total_steps": args.steps, "seed": args.seed, "num_envs": args.num_envs,
+             "eval_every": args.eval_every, "encoder": args.encoder}
+    overrides.update({k: v for k, v in flags.items() if v is not None})
+    if args.no_progress:
+        overrides["progress"] = False
+    result = train(args.algo, args.out, config=args.config, resume=args.resume, **overrides)
+    if args.json:
+        print(json.dumps(result, default=float))
+    else:
+        ev = result.get("eval", {})
+        success = ev.get("success_rate", float("nan"))
+        shown = f"{success:.1%}" if success == success else "n/a"
+        print(f"{args.algo}: {result.get('step')} steps, greedy success {shown}, "
+              f"return {ev.get('episodic_return', float('nan')):.1f}; checkpoint {result.get('checkpoint')}")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from visnav.algos import available_algorithms
+
+    p = sub.add_parser("train", help="train a policy (improved-reinforce, reinforce, SB3 baselines)",
+                       description="Train a navigation policy; the run folder gets config, versions, metrics.csv, "
+                                   "TensorBoard events and checkpoints.")
+    p.add_argument("--algo", required=True, choices=available_algorithms(), help="algorithm")
+    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--env", help="env ID (VisNav-Straight-v0, CartPole-v1, module:EnvId, ...)")
+    p.add_argument("--steps", type=int, help="total env steps")
+    p.add_argument("--seed", type=int, help="random seed")
+    p.add_argument("--config", help="YAML file with config fields (unknown keys are an error)")
+    p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
+    p.add_argument("--num-envs", type=int, help="parallel env instances")
+    p.add_argument("--eval-every", type=int, help="greedy evaluation every N env steps")
+    p.add_argument("--encoder", help="image encoder (paper_cnn, res_attn, res_attn_lite, transformer)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="any config field, value in YAML syntax; dotted keys reach into mappings "
+                        "(e.g. --set env_kwargs.width=32); repeatable")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=_run)
