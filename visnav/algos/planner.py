@@ -70,6 +70,14 @@ class LocalPlannerConfig:
         blocking_cost: cost of ending a candidate stopped in the yield zone of an agent in front
             (the agent waits for the robot, which cannot reverse: a deadlock).
         goal_margin: the goal counts as reached this much inside its radius.
+        trap_cost: cost of ending a candidate in a trap: a pose from which no escape
+            continuation (pure pursuit, or a hard turn then pursuit) keeps clear of kerbs and
+            static obstacles. The robot cannot reverse or turn in place (its minimum turn radius
+            is ≈ 0.6 m and both wheels accelerate alike from a stop), so a stop facing a kerb
+            steeply is for ever.
+        escape_s: how long every escape continuation is simulated, seconds.
+        escape_turns: ``(action, seconds)`` hard turns tried before pursuit in the escape
+            continuations (pure pursuit alone is tried first).
         switch_cost: cost of changing the action from the previous decision (stability).
         steer_cost: cost per 30° of steering of the first action.
     """
@@ -94,6 +102,9 @@ class LocalPlannerConfig:
     heading_weight: float = 1.0
     blocking_cost: float = 30.0
     goal_margin: float = 0.05
+    trap_cost: float = 300.0
+    escape_s: float = 2.0
+    escape_turns: tuple[tuple[int, float], ...] = ((3, 0.4), (4, 0.4), (3, 0.8), (4, 0.8))
     switch_cost: float = 0.05
     steer_cost: float = 0.02
 
@@ -115,7 +126,17 @@ class LocalPlannerConfig:
         p[RO.C_W_HEADING] = self.heading_weight
         p[RO.C_GOAL_MARGIN] = self.goal_margin
         p[RO.C_BLOCKING] = self.blocking_cost
+        p[RO.C_TRAP] = self.trap_cost
         return p
+
+    def escape_sequences(self, decision_hz: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(codes, steps)``, (E, 2) int64: the escape continuations of the recoverability check."""
+        total = max(2, int(round(self.escape_s * decision_hz)))
+        rows = [((RO.PURSUIT, RO.PURSUIT), (total, 0))]
+        for action, seconds in self.escape_turns:
+            k = min(max(1, int(round(seconds * decision_hz))), total - 1)
+            rows.append(((action, RO.PURSUIT), (k, total - k)))
+        return (np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows], dtype=np.int64))
 
 
 @dataclass(frozen=True)
@@ -230,8 +251,11 @@ class ClassicalPlanner:
         self._state = np.zeros(STATE_COLS)
         self._cost = np.zeros(0)
         self._hit = np.zeros(0)
+        self._trapped = np.zeros(0)
+        self._escape = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2), dtype=np.int64))
         self._wheel_table = np.zeros((N_ACTIONS, 2))
         self._candidates: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
+        self._plan: tuple[np.ndarray, np.ndarray] | None = None
 
     # -- binding -----------------------------------------------------------------------------
     def reset(self, target: Any, index: int = 0) -> None:
@@ -244,13 +268,16 @@ class ClassicalPlanner:
         horizon_steps = max(3, int(round(self.config.local.horizon_s * sim.robot_cfg.decision_hz)))
         self._horizon_s = horizon_steps / sim.robot_cfg.decision_hz
         local = self.config.local
-        self._candidates = {
-            creep: candidate_sequences(horizon_steps, local.first_steps, local.second_steps, creep)
-            for creep in (False, True)
-        }
+        self._candidates = {}
+        for creep in (False, True):
+            codes, steps = candidate_sequences(horizon_steps, local.first_steps, local.second_steps, creep)
+            # the last row is the previous decision's plan, shifted by one step (warm start)
+            self._candidates[creep] = (np.concatenate([codes, codes[:1]]), np.concatenate([steps, steps[:1]]))
         n_max = len(self._candidates[True][0])
         self._cost = np.zeros(n_max)
         self._hit = np.zeros(n_max)
+        self._trapped = np.zeros(n_max)
+        self._escape = local.escape_sequences(sim.robot_cfg.decision_hz)
         self._start_episode()
 
     def _cost_params(self, sim: BatchSimulator) -> np.ndarray:
@@ -273,6 +300,7 @@ class ClassicalPlanner:
         self._world = world
         self._params = self._cost_params(sim)
         self._prev_action = 0
+        self._plan = None
         self._last_steps = float(sim.robot[self._index, K.R_STEPS])
 
     def _ensure_episode(self, target: Any, index: int | None) -> None:
@@ -318,19 +346,34 @@ class ClassicalPlanner:
         agents, dyn = self._nearby_agents(robot[K.R_X], robot[K.R_Y])
         standing = abs(robot[K.R_VL] + robot[K.R_VR]) < 2.0 * cfg.creep_speed
         sequences, segments = self._candidates[bool(standing)]
-        cost, hit = self._cost[: len(sequences)], self._hit[: len(sequences)]
+        n_cand = len(sequences)
+        shifted = _shift_plan(self._plan) if self._plan is not None else None
+        if shifted is None:
+            sequences[-1], segments[-1] = sequences[0], segments[0]
+        else:
+            sequences[-1], segments[-1] = shifted
+        cost, hit, trapped = self._cost[:n_cand], self._hit[:n_cand], self._trapped[:n_cand]
         wb = sim.worlds
         evaluate_sequences(
             state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents),
             wb.tracks[i], wb.track_n[i], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0],
             pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
-            pmap.lookahead, wb.goal[i], self._params, cost, hit,
+            pmap.lookahead, wb.goal[i], self._params, self._escape[0], self._escape[1], cost, hit, trapped,
         )
-        first = sequences[:, 0]
+        first = sequences[:, 0].copy()
+        if first[-1] >= N_ACTIONS:  # the shifted plan continues with pure pursuit
+            offset = self._params[RO.C_PURSUIT_OFFSET] if first[-1] == RO.PURSUIT_LEFT else 0.0
+            first[-1] = RO.pursuit_action(pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
+                                          robot[K.R_X], robot[K.R_Y], robot[K.R_YAW], offset,
+                                          self._params[RO.C_KAPPA_15], self._params[RO.C_KAPPA_30])
         total = cost + cfg.switch_cost * (first != self._prev_action)
         total += cfg.steer_cost * np.abs(ACTION_STEER_DEG[first]) / 30.0
         self.last_costs = total
-        return int(first[int(np.argmin(total))])
+        best = int(np.argmin(total))
+        self._plan = (sequences[best].copy(), segments[best].copy())
+        if first[best] != sequences[best, 0]:
+            self._plan = None  # a pursuit segment is re-planned from scratch
+        return int(first[best])
 
     def _nearby_agents(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
         wb, i = self._sim.worlds, self._index
@@ -360,6 +403,21 @@ class ClassicalPlanner:
     def planning_time_stats(self) -> dict[str, float]:
         """Median and p95 of the per-decision planning time in milliseconds."""
         return planning_time_stats(self.planning_times)
+
+
+def _shift_plan(plan: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The plan one decision step later: its first segment one step shorter, the horizon's last
+    segment one step longer (``None`` when nothing of it is left to follow)."""
+    codes, steps = plan[0].copy(), plan[1].copy()
+    steps[0] -= 1
+    while steps[0] <= 0:
+        if steps.sum() <= 0:
+            return None
+        codes[:-1], steps[:-1] = codes[1:].copy(), steps[1:].copy()
+        steps[-1] = 0
+    last = int(np.nonzero(steps)[0][-1])
+    steps[last] += 1
+    return codes, steps
 
 
 def planning_time_stats(times: list[float] | np.ndarray) -> dict[str, float]:

@@ -29,8 +29,8 @@ STATE_COLS = 9
 # Cost parameter vector (filled from LocalPlannerConfig).
 (C_CONTACT_MARGIN, C_KERB_MARGIN, C_PROX_MARGIN, C_PROX_TIME_MARGIN, C_COLLISION, C_SUCCESS,
  C_SOFT_DYN, C_W_DYN, C_SOFT_STATIC, C_W_STATIC, C_SOFT_KERB, C_W_KERB, C_W_HEADING, C_GOAL_MARGIN,
- C_KAPPA_15, C_KAPPA_30, C_PURSUIT_OFFSET, C_BLOCKING) = range(18)
-COST_COLS = 18
+ C_KAPPA_15, C_KAPPA_30, C_PURSUIT_OFFSET, C_BLOCKING, C_TRAP) = range(19)
+COST_COLS = 19
 
 # Segment codes beyond the 6 discrete actions: follow the global path by pure pursuit (choosing
 # the discrete action nearest to the pursuit curvature at every decision), on it or shifted one
@@ -129,11 +129,94 @@ def _heading_cost(ctg, cx0, cy0, ccell, x, y, yaw):
         return 0.0
     return 1.0 - (-(gx * math.cos(yaw) + gy * math.sin(yaw)) / norm)
 
+@njit(cache=True)
+def escape_exists(x0, y0, yaw0, vl0, vr0, prox0, ticks0, steps0, phys, wheel_table, escape_codes, escape_steps,
+                  kerb, static, fx0, fy0, fcell, lookahead, cx0, cy0, ccell, goal, params):
+    """Whether some escape continuation from the pose ``(x0, y0, yaw0)`` with wheel speeds
+    ``(vl0, vr0)`` keeps clear of kerbs and static obstacles (moving agents are ignored: they
+    move on or yield). The robot cannot reverse or turn in place, so a pose facing a kerb or an
+    obstacle too closely is a trap; candidates ending in one are penalised.
+
+    Args:
+        escape_codes, escape_steps: (E, S) escape continuations (actions or ``PURSUIT``) and
+            their decision steps, tried in order until one is clear.
+
+    Returns:
+        True when one continuation has no predicted contact or sustained proximity (or reaches
+        the goal).
+    """
+    phys_dt = 1.0 / phys[K.P_PHYS_HZ]
+    ticks_per_dec = phys[K.P_PHYS_HZ] / phys[K.P_DEC_HZ]
+    lim = phys[K.P_ACC] * phys_dt
+    lag = phys_dt / phys[K.P_TAU]
+    vmax = phys[K.P_VMAX]
+    track_w = phys[K.P_TRACK]
+    prox_dist = phys[K.P_PROX_DIST] + params[C_PROX_MARGIN]
+    prox_time = phys[K.P_PROX_TIME] - params[C_PROX_TIME_MARGIN]
+    contact = phys[K.P_RADIUS] + params[C_CONTACT_MARGIN]
+    kerb_contact = phys[K.P_RADIUS] + params[C_KERB_MARGIN]
+    goal_r = phys[K.P_GOAL_R] - params[C_GOAL_MARGIN]
+    n_esc, n_seg = escape_codes.shape
+    for e in range(n_esc):
+        x = x0
+        y = y0
+        yaw = yaw0
+        vl = vl0
+        vr = vr0
+        prox = prox0
+        ticks = ticks0
+        steps = steps0
+        ok = True
+        done = False
+        for seg in range(n_seg):
+            code = escape_codes[e, seg]
+            for _ in range(escape_steps[e, seg]):
+                a = code
+                if code == PURSUIT:
+                    a = pursuit_action(lookahead, cx0, cy0, ccell, x, y, yaw, 0.0, params[C_KAPPA_15],
+                                       params[C_KAPPA_30])
+                cmdl = wheel_table[a, 0]
+                cmdr = wheel_table[a, 1]
+                steps += 1.0
+                n_sub = int(math.floor(steps * ticks_per_dec + 1e-9)) - int(ticks)
+                for _tick in range(n_sub):
+                    dvl = min(max((cmdl - vl) * lag, -lim), lim)
+                    dvr = min(max((cmdr - vr) * lag, -lim), lim)
+                    vl = min(max(vl + dvl, -vmax), vmax)
+                    vr = min(max(vr + dvr, -vmax), vmax)
+                    v = 0.5 * (vl + vr)
+                    w = (vr - vl) / track_w
+                    mid = yaw + 0.5 * w * phys_dt
+                    x += v * math.cos(mid) * phys_dt
+                    y += v * math.sin(mid) * phys_dt
+                    yaw = (yaw + w * phys_dt + math.pi) % (2.0 * math.pi) - math.pi
+                    ticks += 1.0
+                    kc = sample_grid(kerb, fx0, fy0, fcell, x, y)
+                    sc = sample_grid(static, fx0, fy0, fcell, x, y)
+                    if sc <= prox_dist:
+                        prox += phys_dt
+                    else:
+                        prox = 0.0
+                    if sc <= contact or kc <= kerb_contact or prox >= prox_time:
+                        ok = False
+                        break
+                    if math.hypot(goal[0] - x, goal[1] - y) <= goal_r:
+                        done = True
+                        break
+                if not ok or done:
+                    break
+            if not ok or done:
+                break
+        if ok:
+            return True
+    return False
+
 
 @njit(cache=True)
 def evaluate_sequences(
     state0, phys, wheel_table, sequences, segment_steps, agents0, dyn0, n_agents, tracks, track_n,
-    kerb, static, fx0, fy0, fcell, ctg, cx0, cy0, ccell, lookahead, goal, params, out_cost, out_collision_time,
+    kerb, static, fx0, fy0, fcell, ctg, cx0, cy0, ccell, lookahead, goal, params, escape_codes, escape_steps,
+    out_cost, out_collision_time, out_trapped,
 ):
     """Cost of every candidate action sequence (lower is better).
 
@@ -152,9 +235,12 @@ def evaluate_sequences(
         lookahead: (h, w, 2) pure-pursuit targets on the cost grid's lattice.
         goal: (2,) goal position.
         params: (COST_COLS,) cost parameters (``C_*``).
+        escape_codes, escape_steps: (E, S) escape continuations of the recoverability check
+            (:func:`escape_exists`), applied to every candidate's end state.
         out_cost: (C,) written costs.
         out_collision_time: (C,) seconds into the rollout of the first predicted rule
             violation (``inf`` if none).
+        out_trapped: (C,) 1.0 where the candidate ends in a trap (no escape continuation).
     """
     n_cand, n_seg = sequences.shape
     phys_dt = 1.0 / phys[K.P_PHYS_HZ]
@@ -252,5 +338,15 @@ def evaluate_sequences(
                 cost += params[C_W_HEADING] * _heading_cost(ctg, cx0, cy0, ccell, x, y, yaw)
             if abs(vl + vr) < 0.2:
                 cost += params[C_BLOCKING] * blocked_agents(agents, n_agents, x, y, yaw, phys)
+            sc_end = sample_grid(static, fx0, fy0, fcell, x, y)
+            prox_end = prox if sc_end <= prox_dist else 0.0
+            trapped = not escape_exists(x, y, yaw, vl, vr, prox_end, ticks, steps, phys, wheel_table, escape_codes,
+                                        escape_steps, kerb, static, fx0, fy0, fcell, lookahead, cx0, cy0, ccell,
+                                        goal, params)
+            if trapped:
+                cost += params[C_TRAP]
+            out_trapped[ci] = 1.0 if trapped else 0.0
+        else:
+            out_trapped[ci] = 0.0
         out_cost[ci] = cost
         out_collision_time[ci] = hit_time
