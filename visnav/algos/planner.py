@@ -33,7 +33,7 @@ import numpy as np
 
 from visnav.algos.planning import rollout as RO
 from visnav.algos.planning.maps import MapConfig, PlanningMap, build_planning_map, descend
-from visnav.algos.planning.rollout import COST_COLS, STATE_COLS, evaluate_sequences
+from visnav.algos.planning.rollout import COST_COLS, STATE_COLS, choose, evaluate_sequences
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION, discrete_wheel_table
@@ -99,7 +99,7 @@ class LocalPlannerConfig:
     static_weight: float = 20.0
     soft_kerb: float = 0.45
     kerb_weight: float = 20.0
-    heading_weight: float = 1.0
+    heading_weight: float = 3.0
     blocking_cost: float = 30.0
     goal_margin: float = 0.05
     trap_cost: float = 300.0
@@ -252,6 +252,7 @@ class ClassicalPlanner:
         self._cost = np.zeros(0)
         self._hit = np.zeros(0)
         self._trapped = np.zeros(0)
+        self._end = np.zeros((0, STATE_COLS + 1))
         self._escape = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2), dtype=np.int64))
         self._wheel_table = np.zeros((N_ACTIONS, 2))
         self._candidates: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
@@ -277,6 +278,7 @@ class ClassicalPlanner:
         self._cost = np.zeros(n_max)
         self._hit = np.zeros(n_max)
         self._trapped = np.zeros(n_max)
+        self._end = np.zeros((n_max, STATE_COLS + 1))
         self._escape = local.escape_sequences(sim.robot_cfg.decision_hz)
         self._start_episode()
 
@@ -352,13 +354,13 @@ class ClassicalPlanner:
             sequences[-1], segments[-1] = sequences[0], segments[0]
         else:
             sequences[-1], segments[-1] = shifted
-        cost, hit, trapped = self._cost[:n_cand], self._hit[:n_cand], self._trapped[:n_cand]
+        cost, hit, trapped, end = self._cost[:n_cand], self._hit[:n_cand], self._trapped[:n_cand], self._end[:n_cand]
         wb = sim.worlds
         evaluate_sequences(
             state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents),
             wb.tracks[i], wb.track_n[i], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0],
             pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
-            pmap.lookahead, wb.goal[i], self._params, self._escape[0], self._escape[1], cost, hit, trapped,
+            pmap.lookahead, wb.goal[i], self._params, cost, hit, end,
         )
         first = sequences[:, 0].copy()
         if first[-1] >= N_ACTIONS:  # the shifted plan continues with pure pursuit
@@ -368,8 +370,11 @@ class ClassicalPlanner:
                                           self._params[RO.C_KAPPA_15], self._params[RO.C_KAPPA_30])
         total = cost + cfg.switch_cost * (first != self._prev_action)
         total += cfg.steer_cost * np.abs(ACTION_STEER_DEG[first]) / 30.0
+        best = int(choose(total, end, sim.phys, self._wheel_table, self._escape[0], self._escape[1],
+                          pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell,
+                          pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, wb.goal[i],
+                          self._params, trapped))
         self.last_costs = total
-        best = int(np.argmin(total))
         self._plan = (sequences[best].copy(), segments[best].copy())
         if first[best] != sequences[best, 0]:
             self._plan = None  # a pursuit segment is re-planned from scratch

@@ -215,8 +215,8 @@ def escape_exists(x0, y0, yaw0, vl0, vr0, prox0, ticks0, steps0, phys, wheel_tab
 @njit(cache=True)
 def evaluate_sequences(
     state0, phys, wheel_table, sequences, segment_steps, agents0, dyn0, n_agents, tracks, track_n,
-    kerb, static, fx0, fy0, fcell, ctg, cx0, cy0, ccell, lookahead, goal, params, escape_codes, escape_steps,
-    out_cost, out_collision_time, out_trapped,
+    kerb, static, fx0, fy0, fcell, ctg, cx0, cy0, ccell, lookahead, goal, params, out_cost, out_collision_time,
+    out_end,
 ):
     """Cost of every candidate action sequence (lower is better).
 
@@ -235,12 +235,12 @@ def evaluate_sequences(
         lookahead: (h, w, 2) pure-pursuit targets on the cost grid's lattice.
         goal: (2,) goal position.
         params: (COST_COLS,) cost parameters (``C_*``).
-        escape_codes, escape_steps: (E, S) escape continuations of the recoverability check
-            (:func:`escape_exists`), applied to every candidate's end state.
         out_cost: (C,) written costs.
         out_collision_time: (C,) seconds into the rollout of the first predicted rule
             violation (``inf`` if none).
-        out_trapped: (C,) 1.0 where the candidate ends in a trap (no escape continuation).
+        out_end: (C, STATE_COLS + 1) end state of every candidate (``S_*`` columns; ``S_PROX``
+            counts static proximity only) and in the last column 1.0 where the rollout ended
+            early (predicted violation or goal), else 0.0. :func:`choose` checks it for traps.
     """
     n_cand, n_seg = sequences.shape
     phys_dt = 1.0 / phys[K.P_PHYS_HZ]
@@ -339,14 +339,57 @@ def evaluate_sequences(
             if abs(vl + vr) < 0.2:
                 cost += params[C_BLOCKING] * blocked_agents(agents, n_agents, x, y, yaw, phys)
             sc_end = sample_grid(static, fx0, fy0, fcell, x, y)
-            prox_end = prox if sc_end <= prox_dist else 0.0
-            trapped = not escape_exists(x, y, yaw, vl, vr, prox_end, ticks, steps, phys, wheel_table, escape_codes,
-                                        escape_steps, kerb, static, fx0, fy0, fcell, lookahead, cx0, cy0, ccell,
-                                        goal, params)
-            if trapped:
-                cost += params[C_TRAP]
-            out_trapped[ci] = 1.0 if trapped else 0.0
-        else:
-            out_trapped[ci] = 0.0
+            out_end[ci, S_PROX] = prox if sc_end <= prox_dist else 0.0
+        out_end[ci, S_X] = x
+        out_end[ci, S_Y] = y
+        out_end[ci, S_YAW] = yaw
+        out_end[ci, S_VL] = vl
+        out_end[ci, S_VR] = vr
+        out_end[ci, S_T] = t
+        out_end[ci, S_TICKS] = ticks
+        out_end[ci, S_STEPS] = steps
+        out_end[ci, STATE_COLS] = 1.0 if ended else 0.0
         out_cost[ci] = cost
         out_collision_time[ci] = hit_time
+
+
+@njit(cache=True)
+def choose(total, end, phys, wheel_table, escape_codes, escape_steps, kerb, static, fx0, fy0, fcell, lookahead,
+           cx0, cy0, ccell, goal, params, out_trapped):
+    """Index of the best candidate after the recoverability check.
+
+    Candidates are visited in ascending order of ``total``; one that ran to the end of the
+    horizon is checked with :func:`escape_exists` and, when its end pose is a trap, gets
+    ``params[C_TRAP]`` added to ``total``. The check only ever adds cost, so the first candidate
+    that is not trapped (or whose raised cost is still the lowest) is the best, and most
+    decisions check one or two end states instead of all.
+
+    Args:
+        total: (C,) candidate costs; trap costs are added in place where found.
+        end: (C, STATE_COLS + 1) end states from :func:`evaluate_sequences`.
+        out_trapped: (C,) written: 1.0 trapped, 0.0 free, −1.0 not checked.
+
+    Returns:
+        The index of the candidate with the lowest cost.
+    """
+    n = total.shape[0]
+    out_trapped[:] = -1.0
+    order = np.argsort(total)
+    best = order[0]
+    best_cost = np.inf
+    for k in range(n):
+        ci = order[k]
+        if total[ci] >= best_cost:
+            break
+        if end[ci, STATE_COLS] == 0.0:
+            free = escape_exists(end[ci, S_X], end[ci, S_Y], end[ci, S_YAW], end[ci, S_VL], end[ci, S_VR],
+                                 end[ci, S_PROX], end[ci, S_TICKS], end[ci, S_STEPS], phys, wheel_table, escape_codes,
+                                 escape_steps, kerb, static, fx0, fy0, fcell, lookahead, cx0, cy0, ccell, goal,
+                                 params)
+            out_trapped[ci] = 0.0 if free else 1.0
+            if not free:
+                total[ci] += params[C_TRAP]
+        if total[ci] < best_cost:
+            best_cost = total[ci]
+            best = ci
+    return best
