@@ -12,12 +12,15 @@ from visnav.algos.planner import (
     BatchExpert,
     ClassicalPlanner,
     PlannerAgent,
+    _shift_plan,
     candidate_sequences,
     expert_action,
     is_deadlocked,
     run_planner,
 )
 from visnav.algos.planning.maps import build_planning_map, descend, sample_grid
+from visnav.eval.metrics import aggregate_metrics
+from visnav.eval.runner import evaluate
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.scenarios import ScenarioSpec, generate
@@ -68,6 +71,29 @@ def test_candidates_cover_the_horizon():
     assert codes.shape == steps.shape and codes.shape[1] == 3
     assert np.all(steps.sum(axis=1) == 40)
     assert set(np.unique(codes[:, 0])) == set(range(6))
+
+
+def test_shifted_plan_keeps_the_horizon():
+    codes, steps = _shift_plan((np.array([3, 5, 6]), np.array([2, 10, 28])))
+    assert codes.tolist() == [3, 5, 6] and steps.tolist() == [1, 10, 29]
+    codes, steps = _shift_plan((codes, steps))
+    assert codes.tolist() == [5, 6, 6] and steps.tolist() == [10, 30, 0]
+
+
+def test_a_stop_facing_the_kerb_steeply_is_a_trap(make_world_env):
+    # the robot cannot turn in place: standing 0.7 m from the kerb (y = 0.12) at −60°, no forward
+    # turn clears it (sim-0944 stood there for ever); a robot in its lane (kerb 0.57 m away at
+    # y = 0) can still turn back from −15°, from −30° only with 0.3 m more room
+    env = make_world_env(straight_world(20.0), width=32, height=32)
+    env.reset(seed=0)
+    planner = ClassicalPlanner()
+    planner.reset(env)
+    assert not planner.is_trap(5.0, 0.0, 0.0)
+    assert not planner.is_trap(5.0, 0.0, np.radians(-15.0))
+    assert not planner.is_trap(5.0, 0.3, np.radians(-30.0))
+    assert planner.is_trap(5.0, 0.0, np.radians(-30.0))
+    assert planner.is_trap(5.0, 0.12, np.radians(-60.0))
+    assert planner.is_trap(5.0, 0.0, np.radians(-90.0))
 
 
 def test_planner_avoids_a_box_on_an_empty_road(make_world_env):
@@ -145,3 +171,17 @@ def test_success_rate_per_layout(env_id, kwargs, seeds):
     failures = {s: o for s, o in outcomes.items() if o != "success"}
     rate = 1.0 - len(failures) / len(outcomes)
     assert rate >= SUCCESS_BAR, f"{env_id}: success {rate:.0%} < {SUCCESS_BAR:.0%}, failed seeds {failures}"
+
+
+@pytest.mark.slow
+def test_nsr_on_the_sim_test_split():
+    """Issue 5's bar: ≥ 95 % NSR on all 200 out-of-distribution test instances of ``sim``, no
+    collision (≈ 2 min on 2 cores)."""
+    traces = evaluate(lambda env: PlannerAgent(env), "sim", "test", algo="planner",
+                      env_kwargs={"width": 32, "height": 32}, progress=False)
+    assert len(traces) == 200
+    collisions = [t.scenario_id for t in traces if t.extra["end"] == "collision"]
+    assert not collisions, f"collisions: {collisions}"
+    nsr = aggregate_metrics(traces)["nsr"]
+    failed = [(t.scenario_id, t.extra["end"]) for t in traces if not t.success]
+    assert nsr >= 100.0 * SUCCESS_BAR, f"sim/test NSR {nsr:.1f} % < {SUCCESS_BAR:.0%}, failed {failed}"

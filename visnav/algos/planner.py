@@ -398,6 +398,18 @@ class ClassicalPlanner:
         """The current world's planning map."""
         return self._map
 
+    def is_trap(self, x: float, y: float, yaw: float, vl: float = 0.0, vr: float = 0.0) -> bool:
+        """Whether the pose ``(x, y, yaw)`` with wheel speeds ``(vl, vr)`` is a trap: no escape
+        continuation of the recoverability check keeps clear of kerbs and static obstacles."""
+        if self._map is None:
+            raise RuntimeError("call reset(env) first")
+        pmap, r = self._map, self._sim.robot[self._index]
+        return not RO.escape_exists(
+            x, y, yaw, vl, vr, 0.0, float(r[K.R_TICKS]), float(r[K.R_STEPS]), self._sim.phys, self._wheel_table,
+            self._escape[0], self._escape[1], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0],
+            pmap.origin[1], pmap.cell, pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
+            np.asarray(self._map.goal, dtype=np.float64), self._params)
+
     def global_path(self) -> np.ndarray:
         """(K, 2) global path from the robot's current position to the goal."""
         if self._map is None:
