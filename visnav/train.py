@@ -146,6 +146,7 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
             result = importlib.import_module(ALGORITHMS[algo]).train(cfg, run)
     finally:
         run.close()
-    summary = {"algo": algo, "out": str(out), **(result or {})}
+    summary = {"algo": algo, "out": str(out), "resumed_from": run.start_step if run.restored else None,
+               **(result or {})}
     (out / "result.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary

@@ -61,3 +61,21 @@ class CommonConfig:
                 raise ConfigError(f"{name}: must not be negative")
         if self.vectorization not in ("auto", "native", "sync", "async"):
             raise ConfigError(f"vectorization: {self.vectorization!r} is not one of auto, native, sync, async")
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring of every field of a config dataclass (its own and inherited ones), CleanRL style."""
+    import ast
+    import inspect
+    import textwrap
+
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not hasattr(klass, "__dataclass_fields__"):
+            continue
+        body = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0].body
+        for node, nxt in zip(body, body[1:], strict=False):
+            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(nxt, ast.Expr)
+                    and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str)):
+                docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs

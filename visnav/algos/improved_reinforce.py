@@ -38,6 +38,8 @@ class Config(CommonConfig):
 
     learning_rate: float = 5e-5
     """Adam learning rate for actor and critic (paper: 5e-5)."""
+    anneal_lr: bool = False
+    """Decay the learning rate linearly to 0 over ``total_steps`` (not in the paper; steadies short runs)."""
     adam_eps: float = 1e-5
     """Adam epsilon."""
     gamma: float = 0.99
@@ -111,10 +113,13 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         unpack(run.restored, policy, optimizer, rng)
 
     obs, _ = envs.reset(seed=run.env_seed)
-    losses: dict[str, float] = {}
+    stats: dict[str, Any] = {}
     while step < cfg.total_steps:
         # --- rollout: n_steps batched forward passes (graph kept for the update) -----------------
         epsilon = linear(cfg.epsilon_start, cfg.epsilon_end, cfg.epsilon_fraction, step / cfg.total_steps)
+        lr = cfg.learning_rate * (1.0 - step / cfg.total_steps) if cfg.anneal_lr else cfg.learning_rate
+        for group in optimizer.param_groups:
+            group["lr"] = lr
         logps, values, entropies, rewards, dones = [], [], [], [], []
         for _ in range(cfg.n_steps):
             logits, value = policy(obs_tensor(obs))
@@ -159,19 +164,22 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
 
         # --- bookkeeping ------------------------------------------------------------------------
         run.logger.progress(step)
+        stats = {"losses/policy_loss": policy_loss, "losses/value_loss": value_loss, "losses/entropy": entropy,
+                 "losses/grad_norm": grad_norm, "charts/epsilon": epsilon, "charts/learning_rate": lr}
         if run.log_due(step):
-            losses = {"losses/policy_loss": policy_loss.item(), "losses/value_loss": value_loss.item(),
-                      "losses/entropy": entropy.item(), "losses/grad_norm": grad_norm.item(),
-                      "charts/epsilon": epsilon, "charts/learning_rate": cfg.learning_rate}
-            run.logger.scalars(losses, step)
-            run.logger.log_window(step)
+            _log(run, step, stats)
         if run.eval_due(step):
             run.evaluate(step, greedy(policy))
         if run.ckpt_due(step):
             run.save(step, *pack(policy, optimizer), generator=rng)
 
-    run.logger.log_window(step)
+    _log(run, step, stats)
     result = run.evaluate(step, greedy(policy))
     path = run.save(step, *pack(policy, optimizer), generator=rng)
     envs.close()
     return {"step": step, "eval": result, "checkpoint": str(path)}
+
+
+def _log(run: Run, step: int, stats: dict[str, Any]) -> None:
+    run.logger.scalars({k: v.item() if torch.is_tensor(v) else float(v) for k, v in stats.items()}, step)
+    run.logger.log_window(step)

@@ -1,0 +1,64 @@
+# visnav train --algo dqn: Double DQN on SB3 (paper: target update 1000 steps, epsilon decay 0.995, batch 64).
+# Every key is optional; an unknown key is an error. Generated from the config dataclass defaults.
+
+# Gymnasium ID (``VisNav-*-v0``, ``CartPole-v1``, ...) or ``module:EnvId`` (the module is imported first).
+env_id: VisNav-Straight-v0
+# Keyword arguments for ``gymnasium.make`` / ``make_vec`` (e.g. ``{width: 32, height: 32}``).
+env_kwargs: {}
+# Environment steps to train for (summed over the parallel envs).
+total_steps: 1000000
+# Seeds torch, NumPy, Python's ``random`` and the training envs (env i gets ``seed + i``).
+seed: 0
+# Parallel environment instances.
+num_envs: 16
+# ``auto`` (the env's native batched vector env when it autoresets on the same step, else ``sync``), ``native``,
+# ``sync`` (in-process loop) or ``async`` (one subprocess per env, for heavy third-party envs).
+vectorization: auto
+# Image encoder (``paper_cnn``, ``res_attn``, ``res_attn_lite``, ``transformer``); vector observations always
+# use the MLP encoder.
+encoder: paper_cnn
+# ``torch.set_num_threads`` for the run (2 = both cores of the reference machine).
+torch_threads: 2
+# Greedy evaluation on held-out seeds every this many env steps (0 = only at the end).
+eval_every: 50000
+# Episodes per evaluation (run in parallel, one episode per instance, so short failures do not bias it).
+eval_episodes: 16
+# First seed of the evaluation envs; training envs use ``seed ...seed + num_envs - 1`` and draw every further
+# episode from those streams, so evaluation scenes are held out.
+eval_seed: 1000000
+# Extra kwargs for the evaluation env (``VisNav-Suite-v0`` evaluates on ``split: test`` unless set here).
+eval_env_kwargs: {}
+# Checkpoint every this many env steps (and always at the end).
+checkpoint_every: 100000
+# Keep the newest this many checkpoints (older ones are deleted).
+keep_checkpoints: 3
+# Write ``charts/SPS`` and the latest losses every this many env steps.
+log_every: 2000
+# Show a tqdm progress bar.
+progress: true
+# Adam learning rate.
+learning_rate: 0.0001
+# Discount factor (paper: 0.99).
+gamma: 0.99
+# Minibatch size (paper: 64 for every algorithm).
+batch_size: 64
+# Hidden widths of the policy/value (or Q) heads on the shared features (the paper's 256 → 128).
+net_arch: [256, 128]
+# Replay transitions (3.3 GB at 64×64).
+buffer_size: 100000
+# Env steps before learning.
+learning_starts: 1000
+# Env steps between target-network syncs (paper: 1,000).
+target_update_interval: 1000
+# Initial ε.
+epsilon_start: 1.0
+# Floor of ε.
+epsilon_end: 0.05
+# ε multiplier per finished episode (paper: 0.995).
+epsilon_decay: 0.995
+# Env steps (per env) between updates.
+train_freq: 4
+# Gradient steps per update.
+gradient_steps: 1
+# Gradient clipping.
+max_grad_norm: 10.0

@@ -1,0 +1,71 @@
+# visnav train --algo improved-reinforce: improved REINFORCE (the paper's method, Hu 2026 §3.1): paper hyperparameters as defaults.
+# Every key is optional; an unknown key is an error. Generated from the config dataclass defaults.
+
+# Gymnasium ID (``VisNav-*-v0``, ``CartPole-v1``, ...) or ``module:EnvId`` (the module is imported first).
+env_id: VisNav-Straight-v0
+# Keyword arguments for ``gymnasium.make`` / ``make_vec`` (e.g. ``{width: 32, height: 32}``).
+env_kwargs: {}
+# Environment steps to train for (summed over the parallel envs).
+total_steps: 1000000
+# Seeds torch, NumPy, Python's ``random`` and the training envs (env i gets ``seed + i``).
+seed: 0
+# Parallel environment instances.
+num_envs: 16
+# ``auto`` (the env's native batched vector env when it autoresets on the same step, else ``sync``), ``native``,
+# ``sync`` (in-process loop) or ``async`` (one subprocess per env, for heavy third-party envs).
+vectorization: auto
+# Image encoder (``paper_cnn``, ``res_attn``, ``res_attn_lite``, ``transformer``); vector observations always
+# use the MLP encoder.
+encoder: paper_cnn
+# ``torch.set_num_threads`` for the run (2 = both cores of the reference machine).
+torch_threads: 2
+# Greedy evaluation on held-out seeds every this many env steps (0 = only at the end).
+eval_every: 50000
+# Episodes per evaluation (run in parallel, one episode per instance, so short failures do not bias it).
+eval_episodes: 16
+# First seed of the evaluation envs; training envs use ``seed ...seed + num_envs - 1`` and draw every further
+# episode from those streams, so evaluation scenes are held out.
+eval_seed: 1000000
+# Extra kwargs for the evaluation env (``VisNav-Suite-v0`` evaluates on ``split: test`` unless set here).
+eval_env_kwargs: {}
+# Checkpoint every this many env steps (and always at the end).
+checkpoint_every: 100000
+# Keep the newest this many checkpoints (older ones are deleted).
+keep_checkpoints: 3
+# Write ``charts/SPS`` and the latest losses every this many env steps.
+log_every: 2000
+# Show a tqdm progress bar.
+progress: true
+# Adam learning rate for actor and critic (paper: 5e-5).
+learning_rate: 5.0e-05
+# Decay the learning rate linearly to 0 over ``total_steps`` (not in the paper; steadies short runs).
+anneal_lr: false
+# Adam epsilon.
+adam_eps: 1.0e-05
+# Discount factor (paper: 0.99).
+gamma: 0.99
+# Steps per env between updates; 1 = the paper's single-step TD update, 5 = short n-step returns (more stable
+# targets and 5× fewer optimizer steps for the same data).
+n_steps: 5
+# λ of the advantage: 1 = plain n-step TD error, 0 = one-step TD error at every step of the window.
+gae_lambda: 1.0
+# ε at the start: probability of a uniformly random action instead of a softmax sample.
+epsilon_start: 0.1
+# ε after the schedule.
+epsilon_end: 0.01
+# Fraction of ``total_steps`` over which ε falls linearly from start to end.
+epsilon_fraction: 0.5
+# Entropy bonus coefficient (the paper's "regularisation" of the actor output; 0 = none).
+ent_coef: 0.01
+# Weight of the critic's squared TD error in the shared loss.
+vf_coef: 0.5
+# Gradient clipping threshold (paper: 10).
+max_grad_norm: 10.0
+# Rewards are multiplied by this before learning (1 = the paper's raw rewards).
+reward_scale: 1.0
+# Standardise advantages per batch (not in the paper).
+normalize_advantage: false
+# Bound the critic output to ``[lo, hi]`` (the paper's [0, 100]); ``None`` = unbounded.
+value_bounds: null
+# Keep conv weights in channels-last memory format (about 1.5× faster forward + backward on CPU).
+channels_last: true

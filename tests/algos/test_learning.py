@@ -1,0 +1,56 @@
+"""Learning tests: improved-reinforce solves VisNav-Straight-v0 and a third-party env (CartPole-v1)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from tests.algos.conftest import FAST_ENV, metric
+from visnav.algos.envs import make_vector_env
+from visnav.algos.evaluation import Evaluator
+from visnav.algos.torch_base import greedy, make_policy
+from visnav.train import seed_everything, train
+
+pytestmark = pytest.mark.slow
+
+#: step budget of the straight-road learning test (stated in docs/training.md)
+STRAIGHT_BUDGET = 40_000
+STRAIGHT = dict(env_id="VisNav-Straight-v0", env_kwargs=FAST_ENV, total_steps=STRAIGHT_BUDGET, num_envs=16,
+                learning_rate=5e-4, reward_scale=0.01, eval_every=20_000, eval_episodes=32, seed=1,
+                torch_threads=2, progress=False, checkpoint_every=0)
+
+
+def test_untrained_policy_fails_the_straight_road():
+    # The learning test below would prove nothing if the initial greedy policy already drove straight
+    # (seed 0's does: its arg-max action happens to be "straight").
+    seed_everything(STRAIGHT["seed"])
+    env = make_vector_env("VisNav-Straight-v0", 1, FAST_ENV)
+    policy = make_policy(env.single_observation_space, env.single_action_space, "paper_cnn")
+    evaluator = Evaluator("VisNav-Straight-v0", FAST_ENV, 32, 1_000_000)
+    assert evaluator(greedy(policy))["success_rate"] < 0.3
+
+
+def test_improved_reinforce_learns_straight_road(tmp_path):
+    t0 = time.perf_counter()
+    result = train("improved-reinforce", tmp_path / "run", **STRAIGHT)
+    elapsed = time.perf_counter() - t0
+    assert result["step"] >= STRAIGHT_BUDGET
+    assert result["eval"]["success_rate"] >= 0.9
+    assert elapsed < 180
+    train_success = metric(tmp_path / "run", "charts/success_rate")
+    assert train_success[0][1] < 0.5 < train_success[-1][1]  # it learned during the run
+    sps = metric(tmp_path / "run", "charts/SPS")
+    assert sps and all(v > 0 for _, v in sps)
+
+
+def test_improved_reinforce_trains_cartpole(tmp_path):
+    t0 = time.perf_counter()
+    result = train("improved-reinforce", tmp_path / "cp", env_id="CartPole-v1", total_steps=150_000, num_envs=16,
+                   n_steps=16, gae_lambda=0.95, normalize_advantage=True, learning_rate=1e-3, anneal_lr=True,
+                   reward_scale=0.01, ent_coef=0.0, epsilon_start=0.05, epsilon_end=0.0, eval_every=0,
+                   eval_episodes=16, seed=0, torch_threads=1, progress=False, checkpoint_every=0)
+    assert time.perf_counter() - t0 < 120
+    assert result["eval"]["episodic_return"] >= 195
+    success = result["eval"]["success_rate"]
+    assert success != success  # CartPole reports no success flag: NaN, not a made-up number
