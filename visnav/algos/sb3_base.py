@@ -259,6 +259,7 @@ def train_sb3(cfg: SB3Config, run: Run, algo_cls: type[BaseAlgorithm], algo_kwar
         model.learn(total_timesteps=remaining, callback=_RunCallback(run, _counters),
                     reset_num_timesteps=run.restored is None, progress_bar=False)
     step = int(model.num_timesteps)
+    model.logger.dump(step)  # the last train/* values (off-policy SB3 dumps only every few episodes)
     run.logger.log_window(step)
     result = run.evaluate(step, deterministic(model))
     path = save_model(run, model, step, _counters(model))
