@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow
 STRAIGHT_BUDGET = 40_000
 STRAIGHT = dict(env_id="VisNav-Straight-v0", env_kwargs=FAST_ENV, total_steps=STRAIGHT_BUDGET, num_envs=16,
                 learning_rate=5e-4, reward_scale=0.01, eval_every=20_000, eval_episodes=32, seed=1,
-                torch_threads=2, progress=False, checkpoint_every=0)
+                torch_threads=1, progress=False, checkpoint_every=0)
 
 
 def test_untrained_policy_fails_the_straight_road():
