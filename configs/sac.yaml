@@ -1,4 +1,4 @@
-# visnav train --algo sac: SB3 SAC baseline in the continuous action mode (paper: temperature 0.15, gamma 0.99, batch 64).
+# visnav train --algo sac: SB3 SAC baseline, continuous action mode (paper: temperature 0.15, gamma 0.99, batch 64).
 # Every key is optional; an unknown key is an error. Generated from the config dataclass defaults.
 
 # Gymnasium ID (``VisNav-*-v0``, ``CartPole-v1``, ...) or ``module:EnvId`` (the module is imported first).
@@ -17,8 +17,10 @@ vectorization: auto
 # Image encoder (``paper_cnn``, ``res_attn``, ``res_attn_lite``, ``transformer``); vector observations always
 # use the MLP encoder.
 encoder: paper_cnn
-# ``torch.set_num_threads`` for the run (2 = both cores of the reference machine).
-torch_threads: 2
+# ``torch.set_num_threads``. 1 by default: on the 2-core reference machine, 2 threads are ~1.3× faster when the
+# machine is otherwise idle but up to 50× slower when another process competes for the cores (OpenMP threads
+# spin-waiting on a descheduled peer); 1 thread never falls off that cliff.
+torch_threads: 1
 # Greedy evaluation on held-out seeds every this many env steps (0 = only at the end).
 eval_every: 50000
 # Episodes per evaluation (run in parallel, one episode per instance, so short failures do not bias it).

@@ -1,4 +1,4 @@
-# visnav train --algo transformer-ppo: Transformer-DRL baseline: PPO with the transformer encoder (8 heads, 256-d).
+# visnav train --algo transformer-ppo: Transformer-DRL baseline, PPO with the transformer encoder (8 heads, 256-d).
 # Every key is optional; an unknown key is an error. Generated from the config dataclass defaults.
 
 # Gymnasium ID (``VisNav-*-v0``, ``CartPole-v1``, ...) or ``module:EnvId`` (the module is imported first).
@@ -16,8 +16,10 @@ num_envs: 16
 vectorization: auto
 # Image encoder: the self-attention ``transformer`` (8 heads, 256-d).
 encoder: transformer
-# ``torch.set_num_threads`` for the run (2 = both cores of the reference machine).
-torch_threads: 2
+# ``torch.set_num_threads``. 1 by default: on the 2-core reference machine, 2 threads are ~1.3× faster when the
+# machine is otherwise idle but up to 50× slower when another process competes for the cores (OpenMP threads
+# spin-waiting on a descheduled peer); 1 thread never falls off that cliff.
+torch_threads: 1
 # Greedy evaluation on held-out seeds every this many env steps (0 = only at the end).
 eval_every: 50000
 # Episodes per evaluation (run in parallel, one episode per instance, so short failures do not bias it).

@@ -89,6 +89,22 @@ def versions() -> dict[str, Any]:
     return out
 
 
+def default_config_yaml(algo: str, header: str = "") -> str:
+    """``algo``'s default config as commented YAML (each key preceded by its field docstring)."""
+    import textwrap
+
+    from visnav.algos.config import field_docs
+
+    cls = config_class(algo)
+    docs = field_docs(cls)
+    lines = [f"# visnav train --algo {algo}: {header}".rstrip(": "),
+             "# Every key is optional; an unknown key is an error. Generated from the config dataclass defaults.", ""]
+    for key, value in to_dict(cls()).items():
+        lines += [f"# {c}" for c in textwrap.wrap(docs.get(key, ""), 110)]
+        lines.append(yaml.safe_dump({key: value}, default_flow_style=True, width=1000).strip()[1:-1])
+    return "\n".join(lines) + "\n"
+
+
 def seed_everything(seed: int) -> None:
     """Seeds Python's ``random``, NumPy's global RNG and torch."""
     random.seed(seed)
