@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
-import copy
+import os
 
-import numpy as np
-import pytest
+# Two pytest workers share two cores: thread pools that spin-wait (OpenMP in torch, BLAS) would
+# steal each other's core and slow both by an order of magnitude, so every pool gets one
+# thread and waits passively. Set before torch/numpy/numba are imported.
+for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import visnav  # noqa: F401
-from visnav.envs.nav_env import VisNavEnv
-from visnav.envs.scenario_source import FixedSource
-from visnav.sim import world as W
-from visnav.sim.scenarios import ScenarioSpec, generate
+import copy  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import visnav  # noqa: E402, F401
+from visnav.envs.nav_env import VisNavEnv  # noqa: E402
+from visnav.envs.scenario_source import FixedSource  # noqa: E402
+from visnav.sim import world as W  # noqa: E402
+from visnav.sim.scenarios import ScenarioSpec, generate  # noqa: E402
 
 
 def obstacle_row(shape: int, x: float, y: float, hl: float, hw: float, yaw: float = 0.0,

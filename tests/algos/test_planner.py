@@ -185,3 +185,17 @@ def test_nsr_on_the_sim_test_split():
     nsr = aggregate_metrics(traces)["nsr"]
     failed = [(t.scenario_id, t.extra["end"]) for t in traces if not t.success]
     assert nsr >= 100.0 * SUCCESS_BAR, f"sim/test NSR {nsr:.1f} % < {SUCCESS_BAR:.0%}, failed {failed}"
+
+
+def test_train_cli_runs_the_planner(tmp_path):
+    """``visnav train --algo planner`` learns nothing: it drives held-out episodes into a run dir."""
+    import json
+
+    from visnav.cli import main
+
+    out = tmp_path / "planner"
+    assert main(["train", "--algo", "planner", "--env", "VisNav-Curve-v0", "--out", str(out), "--set",
+                 "eval_episodes=3", "--no-progress"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 3 and summary["success_rate"] == 1.0
+    assert (out / "episodes.csv").read_text().count("\n") == 4

@@ -617,3 +617,19 @@ def _write_run(out: Path, summary: dict[str, Any], records: list[dict[str, Any]]
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     (out / "config.json").write_text(json.dumps({"planner": asdict(config), "env_kwargs": env_kwargs},
                                                 indent=2, default=str))
+
+
+def train_planner(cfg: Any, run: Any) -> dict[str, Any]:
+    """``visnav train --algo planner``: nothing to learn; drives ``cfg.eval_episodes`` episodes
+    of ``cfg.env_id`` from ``cfg.eval_seed`` on (held-out scenes, as a learner's evaluation)
+    and writes the per-episode CSV and summary into the run folder.
+
+    Args:
+        cfg: the run's :class:`visnav.algos.config.CommonConfig`.
+        run: the run (its folder receives ``episodes.csv``, ``summary.json``, ``config.json``).
+    """
+    summary = run_planner(cfg.env_id, cfg.eval_episodes, cfg.eval_seed, out=run.out, **dict(cfg.env_kwargs))
+    summary.pop("records", None)
+    return {"step": 0, "eval": {"success_rate": summary["success_rate"], "collision_rate": summary["collision_rate"]},
+            "planning_time_ms_median": summary["planning_time_ms_median"],
+            "planning_time_ms_p95": summary["planning_time_ms_p95"]}

@@ -1,4 +1,4 @@
-"""``visnav bench env|model``: performance figures (SPEC §7)."""
+"""``visnav bench env|model|train``: performance figures (SPEC §7)."""
 
 from __future__ import annotations
 
@@ -24,15 +24,22 @@ def _run(args: argparse.Namespace) -> None:
         results = bench_model.run(json_output=args.json)
         if args.json:
             print(json.dumps(results, indent=2))
+    elif args.what == "train":
+        from visnav.bench import train as bench_train
+
+        results = bench_train.run(steps=args.steps, json_output=args.json)
+        if args.json:
+            print(json.dumps(results, indent=2))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="measure performance (SPEC §7)",
                        description="Measure throughput and latency; figures go into docs/benchmarks.md.")
-    p.add_argument("what", choices=["env", "model"],
-                   help="env: simulator steps/s; model: policy size, FLOPs, latency, memory")
+    p.add_argument("what", choices=["env", "model", "train"],
+                   help="env: simulator steps/s; model: policy size, FLOPs, latency, memory; "
+                        "train: training env-steps/s of improved-reinforce vs SB3 A2C and PPO")
     p.add_argument("--json", action="store_true", help="print the figures as JSON instead of Markdown")
-    p.add_argument("--steps", type=int, default=20_000, help="env only: env steps per measurement")
+    p.add_argument("--steps", type=int, default=20_000, help="env and train: env steps per measurement")
     p.add_argument("--seed", type=int, default=0, help="env only: seed of the scenes and random actions")
     p.add_argument("--with-noise", action="store_true", help="env only: also measure rain with every sensor noise on")
     p.set_defaults(func=_run)

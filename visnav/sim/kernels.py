@@ -134,8 +134,9 @@ def update_agents(obstacles, dynamics, n_obs, tracks, track_n, t, dt, rx, ry, ph
     Pedestrians walk back and forth along their crossing line; vehicles follow their lane with
     an optional smooth lane change (permanent, or a swerve that returns after a hold time) and
     leave at its end. An agent waits while the robot stands just ahead of it (within the
-    proximity distance of its path), and nothing of it moves while it waits, so it never drives
-    into a standing robot nor grazes it for long. After waiting ``AGENT_WAIT_LIMIT`` seconds it
+    proximity distance of its path), keeps waiting while the robot is ahead of or beside it
+    (hysteresis), and nothing of it moves while it waits, so it never drives into a standing
+    robot nor grazes it for long. After waiting ``AGENT_WAIT_LIMIT`` seconds it
     sidesteps away from the robot (vehicles up to a lane, pedestrians up to a metre), passes, and
     drifts back once the robot is behind it, so a robot without a reverse gear is never trapped."""
     radius = phys[P_RADIUS]
@@ -157,7 +158,12 @@ def update_agents(obstacles, dynamics, n_obs, tracks, track_n, t, dt, rx, ry, ph
             side = -(rx - o[W.OBS_X]) * math.sin(hd) + (ry - o[W.OBS_Y]) * math.cos(hd)
             gap = phys[P_PED_YIELD_GAP] if mode == W.MODE_PEDESTRIAN else phys[P_YIELD_GAP]
             half_width = o[W.OBS_HW] + radius + phys[P_PROX_DIST] + 0.05
-            blocked = 0.0 < ahead < o[W.OBS_HL] + radius + gap and abs(side) < half_width
+            reach = o[W.OBS_HL] + radius + gap
+            if d[W.DYN_WAIT] > 0.0:
+                # hysteresis: a waiting agent stays put while the robot is ahead of or beside it
+                blocked = -(o[W.OBS_HL] + radius) < ahead < reach + 0.3 and abs(side) < half_width + 0.6
+            else:
+                blocked = 0.0 < ahead < reach and abs(side) < half_width
             if blocked:
                 d[W.DYN_WAIT] += dt
                 if d[W.DYN_WAIT] > AGENT_WAIT_LIMIT:
@@ -170,7 +176,9 @@ def update_agents(obstacles, dynamics, n_obs, tracks, track_n, t, dt, rx, ry, ph
             else:
                 d[W.DYN_WAIT] = 0.0
                 d[W.DYN_S] += d[W.DYN_DIR] * d[W.DYN_SPEED] * dt
-                d[W.DYN_CLOCK] += dt
+                if d[W.DYN_BYPASS] == 0.0:
+                    # the lane-change schedule pauses while sidestepping (no pull back to the robot)
+                    d[W.DYN_CLOCK] += dt
                 if d[W.DYN_BYPASS] != 0.0 and ahead < -(o[W.OBS_HL] + radius + 1.0):
                     back = min(abs(d[W.DYN_BYPASS]), SIDESTEP_SPEED * dt)
                     d[W.DYN_BYPASS] -= back if d[W.DYN_BYPASS] > 0.0 else -back
