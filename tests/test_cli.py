@@ -64,3 +64,17 @@ def test_scenarios_show_writes_png(tmp_path, capsys):
     img = cv2.imread(str(out))
     assert img is not None and img.shape[0] > 200 and img.shape[1] > 500
     assert main(["scenarios", "show", "sim-99999", "--out", str(out)]) == 2
+
+
+def test_config_accepts_yaml_exponent_strings_and_rejects_words():
+    from dataclasses import dataclass
+
+    from visnav.config import ConfigError, from_dict
+
+    @dataclass
+    class Cfg:
+        lr: float = 1.0
+
+    assert from_dict(Cfg, {"lr": "5e-4"}).lr == 5e-4  # YAML 1.1 reads 5e-4 as a string
+    with pytest.raises(ConfigError, match="lr: expected a number"):
+        from_dict(Cfg, {"lr": "fast"})
