@@ -1,7 +1,7 @@
 """``visnav bench env``: single-process environment throughput (SPEC §7).
 
-Two figures per resolution, both on ``VisNav-Dense-v0`` (sunny, day) with uniformly random
-actions and one process on one core:
+Two figures per resolution and scene (sunny dense, then heavy rain with every sensor noise on),
+on ``VisNav-Dense-v0`` with uniformly random actions and one process on one core:
 
 * ``step`` — env steps per second counting only ``step()`` calls (the simulator's speed);
 * ``with_resets`` — wall-clock including every ``reset()``, which generates, checks and loads
@@ -78,8 +78,25 @@ def cpu_name() -> str:
     return platform.processor() or "unknown"
 
 
+RAIN_AND_NOISE = {
+    "rain + all noise": {
+        "weather": "rain",
+        "noise": {"rgb_snr_db": 20.0, "salt_pepper_density": 0.03, "depth_sigma_at_range": 0.3},
+    }
+}
+
+
 def run(steps: int = 20_000, seed: int = 0, extra: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
-    """Measure and return the figures (also the machine description)."""
+    """Measure and return the figures (also the machine description).
+
+    Args:
+        steps: env steps per measurement.
+        seed: seed of the scenes and the random actions.
+        extra: further scenes (name → env kwargs) after the sunny dense one; ``None`` = heavy rain
+            with every sensor noise on.
+    """
+    if extra is None:
+        extra = RAIN_AND_NOISE
     results: dict[str, Any] = {
         "machine": {"cpu": cpu_name(), "cores": os.cpu_count(), "python": platform.python_version()},
         "date": time.strftime("%Y-%m-%d"),

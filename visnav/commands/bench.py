@@ -10,13 +10,7 @@ def _run(args: argparse.Namespace) -> None:
     if args.what == "env":
         from visnav.bench import env as bench_env
 
-        extra = {}
-        if args.with_noise:
-            extra["rain + all noise"] = {
-                "weather": "rain",
-                "noise": {"rgb_snr_db": 20.0, "salt_pepper_density": 0.03, "depth_sigma_at_range": 0.3},
-            }
-        results = bench_env.run(steps=args.steps, seed=args.seed, extra=extra)
+        results = bench_env.run(steps=args.steps, seed=args.seed, extra={} if args.sunny_only else None)
         print(json.dumps(results, indent=2) if args.json else bench_env.to_markdown(results))
     elif args.what == "model":
         from visnav.bench import model as bench_model
@@ -41,5 +35,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as JSON instead of Markdown")
     p.add_argument("--steps", type=int, default=20_000, help="env and train: env steps per measurement")
     p.add_argument("--seed", type=int, default=0, help="env only: seed of the scenes and random actions")
-    p.add_argument("--with-noise", action="store_true", help="env only: also measure rain with every sensor noise on")
+    p.add_argument("--sunny-only", action="store_true",
+                   help="env only: skip the second scene (heavy rain with every sensor noise on)")
     p.set_defaults(func=_run)
