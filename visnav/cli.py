@@ -13,7 +13,13 @@ from collections.abc import Sequence
 from visnav.commands import CLIError
 from visnav.config import ConfigError
 
-VERBS = ("visnav.commands.bench", "visnav.commands.demo", "visnav.commands.scenarios", "visnav.commands.train")
+VERBS = (
+    "visnav.commands.bench",
+    "visnav.commands.demo",
+    "visnav.commands.evaluate",
+    "visnav.commands.scenarios",
+    "visnav.commands.train",
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,54 @@
+"""``visnav evaluate`` with the planner and with a freshly trained checkpoint; bad checkpoints."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from visnav.cli import main
+from visnav.eval.records import read_jsonl
+
+
+def test_evaluate_planner_json(capsys, tmp_path):
+    records = tmp_path / "ep.jsonl"
+    assert main(["evaluate", "--planner", "--suite", "sim", "--split", "test", "--episodes", "3", "--expert",
+                 "--records", str(records), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 3 and out["algo"] == "planner"
+    traces = read_jsonl(records)
+    assert len(traces) == 3
+    assert out["nsr"] == pytest.approx(100.0 * np.mean([t.success for t in traces]))
+    # the planner labels itself: decision accuracy against the expert is 100 %
+    assert out["accuracy"] == pytest.approx(100.0)
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "straight"
+    assert main(["train", "--algo", "improved-reinforce", "--env", "VisNav-Straight-v0", "--steps", "512", "--out",
+                 str(out), "--set", "env_kwargs.width=32", "--set", "env_kwargs.height=32", "--no-progress"]) == 0
+    return out
+
+
+def test_evaluate_checkpoint_json(checkpoint, capsys):
+    capsys.readouterr()
+    assert main(["evaluate", "--checkpoint", str(checkpoint), "--suite", "urban", "--split", "test", "--episodes",
+                 "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 2 and out["algo"] == "improved-reinforce"
+    assert 0.0 <= out["nsr"] <= 100.0 and out["value_rmse"] is not None
+
+
+def test_truncated_checkpoint_is_one_line_exit_2(checkpoint, tmp_path, capsys):
+    src = sorted((checkpoint / "checkpoints").glob("*.safetensors"))[-1]
+    bad_dir = tmp_path / "bad" / "checkpoints"
+    bad_dir.mkdir(parents=True)
+    for f in src.parent.iterdir():
+        data = f.read_bytes()
+        (bad_dir / f.name).write_bytes(data[: len(data) // 2] if f.suffix == ".safetensors" else data)
+    capsys.readouterr()
+    assert main(["evaluate", "--checkpoint", str(bad_dir.parent), "--suite", "sim", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:")

@@ -1,0 +1,74 @@
+"""``visnav evaluate``: a trained checkpoint or the classical planner over a suite (SPEC §6, §8)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from visnav.commands import CLIError
+
+
+def _run(args: argparse.Namespace) -> None:
+    from visnav.eval.metrics import aggregate_metrics
+    from visnav.eval.records import append_jsonl
+    from visnav.eval.runner import evaluate
+    from visnav.sim.suite import SUITE_NAMES
+
+    if args.suite not in SUITE_NAMES:
+        raise CLIError(f"unknown suite '{args.suite}' (known: {', '.join(SUITE_NAMES)})")
+    if args.planner:
+        from visnav.algos.planner import PlannerAgent
+
+        factory, algo, env_kwargs = PlannerAgent, "planner", {"width": 32, "height": 32}
+    else:
+        from visnav.agents import load_agent
+        from visnav.algos.checkpoint import CheckpointError
+
+        try:
+            agent = load_agent(args.checkpoint)
+        except CheckpointError as exc:
+            raise CLIError(str(exc)) from exc
+        algo = agent.meta.get("algo", "agent") if isinstance(agent.meta.get("algo"), str) else "agent"
+        factory, env_kwargs = (lambda env: agent), agent.env_kwargs
+    expert = None
+    if args.expert:
+        from visnav.algos.planner import PlannerAgent
+
+        expert = PlannerAgent
+    records = Path(args.records) if args.records else None
+    if records is not None:
+        records.parent.mkdir(parents=True, exist_ok=True)
+        records.write_text("")
+    traces = evaluate(factory, args.suite, args.split, episodes=args.episodes, seed=args.seed, algo=algo,
+                      expert_factory=expert, env_kwargs=env_kwargs, progress=not args.json,
+                      on_episode=(lambda t: append_jsonl(records, t)) if records is not None else None)
+    metrics = aggregate_metrics(traces)
+    summary = {"suite": args.suite, "split": args.split, "algo": algo, **metrics}
+    summary["episodes"] = int(metrics["episodes"])
+    if args.json:
+        # strict JSON: a metric that cannot be computed (NaN) is null
+        print(json.dumps({k: None if isinstance(v, float) and v != v else v for k, v in summary.items()}))
+        return
+    for key, value in summary.items():
+        print(f"{key:28s} {value:.3f}" if isinstance(value, float) else f"{key:28s} {value}")
+    if records is not None:
+        print(f"per-episode records: {records.resolve()}")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("evaluate", help="evaluate a checkpoint or the planner on a suite",
+                       description="Run a trained checkpoint (greedy) or the classical planner over the instances "
+                                   "of a named suite and print the SPEC §6 metrics.")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--checkpoint", help="improved-reinforce / reinforce checkpoint file or run folder")
+    who.add_argument("--planner", action="store_true", help="evaluate the privileged classical planner")
+    p.add_argument("--suite", required=True, help="sim, extreme, robustness or urban")
+    p.add_argument("--split", default="test", choices=["train", "test"], help="which split of the suite")
+    p.add_argument("--episodes", type=int, default=None, help="evaluate only the first N instances")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor-noise streams")
+    p.add_argument("--expert", action="store_true",
+                   help="label every step with the planner's action (decision accuracy / recall)")
+    p.add_argument("--records", help="write one JSON line per episode (EpisodeTrace) to this file")
+    p.add_argument("--json", action="store_true", help="print one JSON object (nsr in percent, episodes, metrics)")
+    p.set_defaults(func=_run)
