@@ -52,3 +52,22 @@ def test_truncated_checkpoint_is_one_line_exit_2(checkpoint, tmp_path, capsys):
     assert main(["evaluate", "--checkpoint", str(bad_dir.parent), "--suite", "sim", "--episodes", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:")
+
+
+def test_export_matches_the_torch_policy(checkpoint, tmp_path, capsys):
+    import gymnasium as gym
+
+    import visnav
+    from visnav.deploy import OnnxPolicy
+
+    onnx_file = tmp_path / "policy.onnx"
+    assert main(["export", "--checkpoint", str(checkpoint), "--out", str(onnx_file)]) == 0
+    agent = visnav.load_agent(checkpoint)
+    env = gym.make("VisNav-Straight-v0", **agent.env_kwargs)
+    obs, _ = env.reset(seed=3)
+    ort = OnnxPolicy(onnx_file)
+    # a policy trained on raw observations scales its uint8 images by 1/255 inside, in the graph too
+    batch = {k: v[None].astype(np.float32) for k, v in obs.items()}
+    logits, value = ort(batch)
+    assert int(np.argmax(logits[0])) == agent.act(obs)
+    assert float(np.ravel(value)[0]) == pytest.approx(agent.value(obs), abs=1e-3)

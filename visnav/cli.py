@@ -17,6 +17,7 @@ VERBS = (
     "visnav.commands.bench",
     "visnav.commands.demo",
     "visnav.commands.evaluate",
+    "visnav.commands.export",
     "visnav.commands.scenarios",
     "visnav.commands.train",
 )

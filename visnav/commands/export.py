@@ -1,0 +1,36 @@
+"""``visnav export``: a trained policy as ONNX (inputs: the observation tensors as float32 —
+images in the scale the policy was trained on, 0–255 for raw-observation policies, which divide
+by 255 inside the graph; outputs: action logits and value)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from visnav.commands import CLIError
+
+
+def _run(args: argparse.Namespace) -> None:
+    from visnav.agents import load_agent
+    from visnav.algos.checkpoint import CheckpointError
+    from visnav.deploy.onnx_export import export_onnx
+
+    try:
+        agent = load_agent(args.checkpoint)
+    except CheckpointError as exc:
+        raise CLIError(str(exc)) from exc
+    out = Path(args.out)
+    if out.suffix != ".onnx":
+        raise CLIError(f"--out must name a .onnx file, got {out}")
+    path = export_onnx(agent.policy, out, opset=args.opset)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.3f} MB)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="export a trained policy to ONNX",
+                       description="Export the whole policy (preprocessed RGB-D + state → action logits, value) "
+                                   "to ONNX for ONNX Runtime (see docs/models.md, 'Deployment').")
+    p.add_argument("--checkpoint", required=True, help="improved-reinforce / reinforce checkpoint file or run folder")
+    p.add_argument("--out", required=True, help="ONNX file to write")
+    p.add_argument("--opset", type=int, default=18, help="ONNX opset version")
+    p.set_defaults(func=_run)
