@@ -66,15 +66,8 @@ def test_scenarios_show_writes_png(tmp_path, capsys):
     assert main(["scenarios", "show", "sim-99999", "--out", str(out)]) == 2
 
 
-def test_config_accepts_yaml_exponent_strings_and_rejects_words():
-    from dataclasses import dataclass
+def test_yaml_reads_exponents_without_a_dot_as_numbers():
+    from visnav.config import parse_yaml
 
-    from visnav.config import ConfigError, from_dict
-
-    @dataclass
-    class Cfg:
-        lr: float = 1.0
-
-    assert from_dict(Cfg, {"lr": "5e-4"}).lr == 5e-4  # YAML 1.1 reads 5e-4 as a string
-    with pytest.raises(ConfigError, match="lr: expected a number"):
-        from_dict(Cfg, {"lr": "fast"})
+    assert parse_yaml("lr: 5e-4") == {"lr": 5e-4}  # YAML 1.1 alone would give the string "5e-4"
+    assert parse_yaml("a: 1.5E+3\nb: .5\nc: '5e-4'\nd: 12") == {"a": 1500.0, "b": 0.5, "c": "5e-4", "d": 12}

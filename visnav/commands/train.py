@@ -16,6 +16,7 @@ import json
 import yaml
 
 from visnav.commands import CLIError
+from visnav.config import parse_yaml
 
 
 def _parse_set(items: list[str]) -> dict:
@@ -25,7 +26,7 @@ def _parse_set(items: list[str]) -> dict:
             raise CLIError(f"--set expects KEY=VALUE, got {item!r}")
         key, raw = item.split("=", 1)
         try:
-            value = yaml.safe_load(raw)
+            value = parse_yaml(raw)
         except yaml.YAMLError as exc:
             raise CLIError(f"--set {key}: cannot parse {raw!r}") from exc
         node = out

@@ -76,6 +76,29 @@ CTE_SCALE = 1.0
 STATE_CLIP = 10.0
 
 
+@njit(cache=True, inline="always")
+def robot_tick(x, y, yaw, vl, vr, cmdl, cmdr, phys):
+    """One physics tick of the differential drive: each wheel follows its command through a
+    first-order lag with an acceleration limit, then the pose is integrated (midpoint rule).
+
+    Returns:
+        ``(x, y, yaw, vl, vr, v, w)``: new pose, wheel speeds, forward speed and yaw rate.
+    """
+    dt = 1.0 / phys[P_PHYS_HZ]
+    lim = phys[P_ACC] * dt
+    lag = dt / phys[P_TAU]
+    vmax = phys[P_VMAX]
+    vl = min(max(vl + min(max((cmdl - vl) * lag, -lim), lim), -vmax), vmax)
+    vr = min(max(vr + min(max((cmdr - vr) * lag, -lim), lim), -vmax), vmax)
+    v = 0.5 * (vl + vr)
+    w = (vr - vl) / phys[P_TRACK]
+    mid = yaw + 0.5 * w * dt
+    x += v * math.cos(mid) * dt
+    y += v * math.sin(mid) * dt
+    yaw = (yaw + w * dt + math.pi) % (2.0 * math.pi) - math.pi
+    return x, y, yaw, vl, vr, v, w
+
+
 @njit(cache=True)
 def kerb_clearance(roads, road_n, road_hw, px, py):
     """Distance from a point to the nearest kerb of the road network it stands on.
@@ -554,19 +577,8 @@ def step_batch(
             ticks_done = 0
             for _ in range(n_sub):
                 ticks_done += 1
-                # wheel-speed first-order lag with an acceleration limit
-                lim = phys[P_ACC] * phys_dt
-                a = phys_dt / phys[P_TAU]
-                dvl = min(max((r[R_CMDL] - r[R_VL]) * a, -lim), lim)
-                dvr = min(max((r[R_CMDR] - r[R_VR]) * a, -lim), lim)
-                r[R_VL] = min(max(r[R_VL] + dvl, -phys[P_VMAX]), phys[P_VMAX])
-                r[R_VR] = min(max(r[R_VR] + dvr, -phys[P_VMAX]), phys[P_VMAX])
-                v = 0.5 * (r[R_VL] + r[R_VR])
-                w = (r[R_VR] - r[R_VL]) / phys[P_TRACK]
-                mid = r[R_YAW] + 0.5 * w * phys_dt
-                r[R_X] += v * math.cos(mid) * phys_dt
-                r[R_Y] += v * math.sin(mid) * phys_dt
-                r[R_YAW] = (r[R_YAW] + w * phys_dt + math.pi) % (2.0 * math.pi) - math.pi
+                r[R_X], r[R_Y], r[R_YAW], r[R_VL], r[R_VR], v, w = robot_tick(
+                    r[R_X], r[R_Y], r[R_YAW], r[R_VL], r[R_VR], r[R_CMDL], r[R_CMDR], phys)
                 r[R_SPEED] = v
                 r[R_OMEGA] = w
                 r[R_BATT] -= (phys[P_BATT_IDLE] + phys[P_BATT_SPEED] * abs(v)) * phys_dt

@@ -147,10 +147,6 @@ def escape_exists(x0, y0, yaw0, vl0, vr0, prox0, ticks0, steps0, phys, wheel_tab
     """
     phys_dt = 1.0 / phys[K.P_PHYS_HZ]
     ticks_per_dec = phys[K.P_PHYS_HZ] / phys[K.P_DEC_HZ]
-    lim = phys[K.P_ACC] * phys_dt
-    lag = phys_dt / phys[K.P_TAU]
-    vmax = phys[K.P_VMAX]
-    track_w = phys[K.P_TRACK]
     prox_dist = phys[K.P_PROX_DIST] + params[C_PROX_MARGIN]
     prox_time = phys[K.P_PROX_TIME] - params[C_PROX_TIME_MARGIN]
     contact = phys[K.P_RADIUS] + params[C_CONTACT_MARGIN]
@@ -180,16 +176,7 @@ def escape_exists(x0, y0, yaw0, vl0, vr0, prox0, ticks0, steps0, phys, wheel_tab
                 steps += 1.0
                 n_sub = int(math.floor(steps * ticks_per_dec + 1e-9)) - int(ticks)
                 for _tick in range(n_sub):
-                    dvl = min(max((cmdl - vl) * lag, -lim), lim)
-                    dvr = min(max((cmdr - vr) * lag, -lim), lim)
-                    vl = min(max(vl + dvl, -vmax), vmax)
-                    vr = min(max(vr + dvr, -vmax), vmax)
-                    v = 0.5 * (vl + vr)
-                    w = (vr - vl) / track_w
-                    mid = yaw + 0.5 * w * phys_dt
-                    x += v * math.cos(mid) * phys_dt
-                    y += v * math.sin(mid) * phys_dt
-                    yaw = (yaw + w * phys_dt + math.pi) % (2.0 * math.pi) - math.pi
+                    x, y, yaw, vl, vr, v, w = K.robot_tick(x, y, yaw, vl, vr, cmdl, cmdr, phys)
                     ticks += 1.0
                     kc = sample_grid(kerb, fx0, fy0, fcell, x, y)
                     sc = sample_grid(static, fx0, fy0, fcell, x, y)
@@ -246,10 +233,6 @@ def evaluate_sequences(
     phys_dt = 1.0 / phys[K.P_PHYS_HZ]
     ticks_per_dec = phys[K.P_PHYS_HZ] / phys[K.P_DEC_HZ]
     radius = phys[K.P_RADIUS]
-    lim = phys[K.P_ACC] * phys_dt
-    lag = phys_dt / phys[K.P_TAU]
-    vmax = phys[K.P_VMAX]
-    track_w = phys[K.P_TRACK]
     prox_dist = phys[K.P_PROX_DIST] + params[C_PROX_MARGIN]
     prox_time = phys[K.P_PROX_TIME] - params[C_PROX_TIME_MARGIN]
     contact = radius + params[C_CONTACT_MARGIN]
@@ -289,16 +272,7 @@ def evaluate_sequences(
                 steps += 1.0
                 n_sub = int(math.floor(steps * ticks_per_dec + 1e-9)) - int(ticks)
                 for _tick in range(n_sub):
-                    dvl = min(max((cmdl - vl) * lag, -lim), lim)
-                    dvr = min(max((cmdr - vr) * lag, -lim), lim)
-                    vl = min(max(vl + dvl, -vmax), vmax)
-                    vr = min(max(vr + dvr, -vmax), vmax)
-                    v = 0.5 * (vl + vr)
-                    w = (vr - vl) / track_w
-                    mid = yaw + 0.5 * w * phys_dt
-                    x += v * math.cos(mid) * phys_dt
-                    y += v * math.sin(mid) * phys_dt
-                    yaw = (yaw + w * phys_dt + math.pi) % (2.0 * math.pi) - math.pi
+                    x, y, yaw, vl, vr, v, w = K.robot_tick(x, y, yaw, vl, vr, cmdl, cmdr, phys)
                     t += phys_dt
                     ticks += 1.0
                     if n_agents > 0:
