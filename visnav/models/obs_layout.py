@@ -126,3 +126,18 @@ def _looks_channels_last(shape: tuple[int, ...]) -> bool:
 def as_obs_dict(obs: Mapping[str, torch.Tensor] | torch.Tensor) -> Mapping[str, torch.Tensor]:
     """Wraps a bare tensor observation into the single-key dict the layout expects."""
     return obs if isinstance(obs, Mapping) else {SINGLE_KEY: obs}
+
+
+def encode_observation(layout: ObservationLayout, encoder: torch.nn.Module,
+                       obs: Mapping[str, torch.Tensor] | torch.Tensor) -> torch.Tensor:
+    """The fused (B, F) feature of a batched observation: the encoder's output on the image
+    channels concatenated with the vector keys (or the encoder on the vector alone when the
+    observation has no image)."""
+    obs = as_obs_dict(obs)
+    if layout.image_shape is None:
+        return encoder(layout.vector(obs))
+    visual = encoder(layout.image(obs))
+    if not layout.vector_keys:
+        return visual
+    return torch.cat([visual, layout.vector(obs)], dim=1)
+

@@ -12,7 +12,7 @@ import torch.nn as nn
 from gymnasium import spaces
 
 from visnav.models.init import he_normal_, xavier_normal_
-from visnav.models.obs_layout import ObservationLayout, as_obs_dict
+from visnav.models.obs_layout import ObservationLayout, encode_observation
 from visnav.models.registry import FEATURE_DIM, build_encoder
 
 
@@ -86,13 +86,7 @@ class ActorCritic(nn.Module):
 
     def features(self, obs: Mapping[str, torch.Tensor] | torch.Tensor) -> torch.Tensor:
         """The fused (B, fused_dim) feature shared by actor and critic."""
-        obs = as_obs_dict(obs)
-        if self.layout.image_shape is None:
-            return self.encoder(self.layout.vector(obs))
-        visual = self.encoder(self.layout.image(obs))
-        if not self.layout.vector_keys:
-            return visual
-        return torch.cat([visual, self.layout.vector(obs)], dim=1)
+        return encode_observation(self.layout, self.encoder, obs)
 
     def value_from_raw(self, raw: torch.Tensor) -> torch.Tensor:
         """Maps the critic's raw output (B, 1) to the value (B,), bounded if configured."""

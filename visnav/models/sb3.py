@@ -10,7 +10,7 @@ from gymnasium import spaces
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-from visnav.models.obs_layout import ImageEntry, ObservationLayout, as_obs_dict
+from visnav.models.obs_layout import ImageEntry, ObservationLayout, encode_observation
 from visnav.models.registry import FEATURE_DIM, build_encoder
 
 
@@ -67,10 +67,4 @@ class VisnavFeaturesExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: dict[str, torch.Tensor] | torch.Tensor) -> torch.Tensor:
         """(B, ...) observations → (B, features_dim)."""
-        obs = as_obs_dict(observations)
-        if self.layout.image_shape is None:
-            return self.encoder(self.layout.vector(obs))
-        visual = self.encoder(self.layout.image(obs))
-        if not self.layout.vector_keys:
-            return visual
-        return torch.cat([visual, self.layout.vector(obs)], dim=1)
+        return encode_observation(self.layout, self.encoder, observations)
