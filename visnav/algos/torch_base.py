@@ -99,6 +99,7 @@ def load_policy(path: str | Path) -> tuple[ActorCritic, dict]:
     """
     from visnav.algos.checkpoint import load_checkpoint
     from visnav.algos.envs import make_vector_env
+    from visnav.models.pruning import load_pruned_state_dict
 
     tensors, meta = load_checkpoint(path)
     cfg = meta["config"]
@@ -107,5 +108,8 @@ def load_policy(path: str | Path) -> tuple[ActorCritic, dict]:
     policy = make_policy(env.single_observation_space, env.single_action_space, cfg["encoder"],
                          value_bounds=tuple(bounds) if bounds else None)
     env.close()
-    policy.load_state_dict(module_state("policy", tensors))
+    try:  # a pruned policy (visnav.deploy.compress) has narrower layers: resize, then load strictly
+        load_pruned_state_dict(policy, module_state("policy", tensors))
+    except (RuntimeError, TypeError, KeyError) as exc:
+        raise CheckpointError(f"checkpoint {path} does not fit its config: {str(exc).splitlines()[0]}") from exc
     return policy.eval(), meta

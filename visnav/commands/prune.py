@@ -1,0 +1,45 @@
+"""``visnav prune``: a trained policy made small (structured pruning + distillation), as a checkpoint."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from visnav.commands import CLIError
+
+
+def _run(args: argparse.Namespace) -> None:
+    from visnav.algos.checkpoint import CheckpointError
+    from visnav.deploy.compress import compress_checkpoint
+
+    if not 0.0 < args.ratio < 1.0:
+        raise CLIError(f"--ratio must be in (0, 1), got {args.ratio}")
+    if args.frames < 1 or args.steps < 1:
+        raise CLIError("--frames and --steps must be at least 1")
+    try:
+        summary = compress_checkpoint(args.checkpoint, args.out, ratio=args.ratio, frames=args.frames,
+                                      steps=args.steps, seed=args.seed)
+    except CheckpointError as exc:
+        raise CLIError(str(exc)) from exc
+    if args.json:
+        print(json.dumps(summary))
+        return
+    print(f"parameters {summary['params_before']:,} -> {summary['params_after']:,}; weights "
+          f"{summary['weights_mb_before']:.3f} MB -> {summary['weights_mb_after']:.3f} MB")
+    print(f"wrote {summary['checkpoint']}")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("prune", help="prune a trained policy and distil it (a small checkpoint)",
+                       description="Remove a fraction of the channels of every prunable layer group (Torch-Pruning, "
+                                   "with the spatial-attention pass-through), then fine-tune the pruned policy to "
+                                   "match the original's actions and values on states the original visits. Writes "
+                                   "a checkpoint that visnav evaluate / export / load_agent read like any other.")
+    p.add_argument("--checkpoint", required=True, help="improved-reinforce / reinforce checkpoint file or run folder")
+    p.add_argument("--out", required=True, help="folder for the pruned checkpoint")
+    p.add_argument("--ratio", type=float, default=0.5, help="fraction of channels removed per group (default 0.5)")
+    p.add_argument("--frames", type=int, default=20_000, help="teacher states collected for distillation")
+    p.add_argument("--steps", type=int, default=2_000, help="distillation Adam steps")
+    p.add_argument("--seed", type=int, default=0, help="seed of the state collection and minibatches")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=_run)

@@ -1,0 +1,85 @@
+"""Make a trained policy small: structured pruning, then distillation from the unpruned teacher.
+
+The result is an ordinary visnav checkpoint (safetensors + JSON, written atomically) whose
+weights have the pruned widths; :func:`visnav.algos.torch_base.load_policy` (and so
+``visnav.load_agent``, ``visnav evaluate``, ``visnav export``) resizes a freshly built policy to
+them, so no pickled module is ever stored.
+
+Distillation data are the teacher's own states: the teacher drives the training env (greedy, with
+a little ε so that states off its path are covered too), and the student learns the teacher's
+action distribution and value on them (:func:`visnav.models.pruning.finetune_distill`).
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from visnav.algos.checkpoint import module_tensors, save_checkpoint
+from visnav.algos.envs import make_vector_env
+from visnav.algos.torch_base import load_policy, obs_tensor
+from visnav.models.pruning import count_params, finetune_distill, prune_policy
+
+
+def teacher_states(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, Any], frames: int, num_envs: int = 16,
+                   epsilon: float = 0.1, seed: int = 0) -> dict[str, torch.Tensor]:
+    """``frames`` observations visited by ``policy`` (greedy, ε-random) on ``env_id``, as uint8/float tensors."""
+    envs = make_vector_env(env_id, num_envs, env_kwargs)
+    rng = np.random.default_rng(seed)
+    obs, _ = envs.reset(seed=seed)
+    chunks: list[dict[str, np.ndarray]] = []
+    n_actions = int(envs.single_action_space.n)
+    try:
+        for _ in range(-(-frames // num_envs)):
+            chunks.append({k: np.array(v) for k, v in obs.items()})
+            with torch.no_grad():
+                action = policy.act(obs_tensor(obs), deterministic=True).numpy()
+            explore = rng.random(num_envs) < epsilon
+            action[explore] = rng.integers(0, n_actions, int(explore.sum()))
+            obs, *_ = envs.step(action)
+    finally:
+        envs.close()
+    return {k: torch.from_numpy(np.concatenate([c[k] for c in chunks])[:frames]) for k in chunks[0]}
+
+
+def compress_checkpoint(checkpoint: str | Path, out_dir: str | Path, ratio: float = 0.5, frames: int = 20_000,
+                        steps: int = 2_000, batch_size: int = 128, lr: float = 1e-3, seed: int = 0) -> dict[str, Any]:
+    """Prunes the policy of ``checkpoint`` by ``ratio`` and distils it; writes a checkpoint into ``out_dir``.
+
+    Args:
+        checkpoint: an ``improved-reinforce`` / ``reinforce`` checkpoint file or run folder (the teacher).
+        out_dir: folder for the compressed checkpoint (one ``step_*.safetensors`` + ``.json`` pair).
+        ratio: fraction of channels removed from every prunable group.
+        frames: teacher states collected for distillation.
+        steps: distillation Adam steps.
+        batch_size: distillation minibatch size.
+        lr: distillation learning rate.
+        seed: seed of the state collection and the minibatches.
+
+    Returns:
+        A summary: parameters and weight MB before/after, the final distillation loss, the written path.
+    """
+    teacher, meta = load_policy(checkpoint)
+    cfg = meta["config"]
+    torch.manual_seed(seed)
+    student = copy.deepcopy(teacher).train()
+    report = prune_policy(student, ratio)
+    states = teacher_states(teacher, cfg["env_id"], dict(cfg.get("env_kwargs") or {}), frames, seed=seed)
+    losses = finetune_distill(student, teacher, states, steps=steps, batch_size=batch_size, lr=lr, seed=seed)
+    student.eval()
+    weights = module_tensors("policy", student.state_dict())
+    summary = {
+        "teacher": str(checkpoint), "teacher_step": int(meta.get("step", 0)), "prune_ratio": ratio,
+        "params_before": report.params_before, "params_after": count_params(student),
+        "weights_mb_before": 4 * report.params_before / 1e6,
+        "weights_mb_after": sum(t.numel() * t.element_size() for t in weights.values()) / 1e6,
+        "distill_frames": frames, "distill_steps": steps, "distill_loss_final": float(np.mean(losses[-50:])),
+    }
+    path = save_checkpoint(out_dir, int(meta.get("step", 0)), weights,
+                           {"algo": meta.get("algo", "improved-reinforce"), "config": cfg, "compressed": summary},
+                           keep=1)
+    return {**summary, "checkpoint": str(path)}
