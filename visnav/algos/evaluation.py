@@ -17,7 +17,8 @@ class Evaluator:
 
     Taking exactly one episode per instance (rather than the first ``episodes`` to finish) keeps
     short failures from biasing the success rate; the same seeds every time make successive
-    evaluations comparable.
+    evaluations comparable. On visnav's suite env, instance ``i`` runs the ``i``-th scenario of
+    the split (so ``episodes=200`` on the test split covers each test scenario exactly once).
 
     Args:
         env_id: env to evaluate on.
@@ -40,7 +41,9 @@ class Evaluator:
             ``success_rate`` (NaN when the env reports no success flag), ``episodic_return``,
             ``episodic_length`` (means).
         """
-        obs, _ = self.env.reset(seed=self.seed)
+        cfg = getattr(self.env, "cfg", None)
+        options = {"instances": list(range(self.episodes))} if getattr(cfg, "layout", None) == "suite" else None
+        obs, _ = self.env.reset(seed=self.seed, options=options)
         results: dict[int, tuple[float, int, bool | None]] = {}
         for _ in range(self.max_steps):
             obs, _, _, _, info = self.env.step(act(obs))

@@ -15,6 +15,12 @@ from V(final observation), on termination (goal, collision, battery) it does not
 
 The graph of each acting forward pass is kept for the update, so every observation goes through
 the network exactly once (plus one no-grad pass per update for the bootstrap value).
+
+Optional warm start (not in the paper, off by default): for the first ``imitation_steps`` the
+classical planner labels every visited state and the loss gains ``imitation_coef · CE(π, expert)``
+on the rollout plus replayed labelled minibatches (:mod:`visnav.algos.imitation`); with
+probability β (falling linearly to 0) the planner's action is executed instead of the policy's,
+and those steps get no policy-gradient term (they are not samples of π).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import torch
 
 from visnav.algos.config import CommonConfig
 from visnav.algos.envs import final_observations, finished_episodes, make_vector_env
+from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, imitation_loss
 from visnav.algos.run import Run
 from visnav.algos.torch_base import adam, greedy, linear, make_policy, obs_tensor, pack, unpack
 from visnav.config import ConfigError
@@ -69,6 +76,21 @@ class Config(CommonConfig):
     """Bound the critic output to ``[lo, hi]`` (the paper's [0, 100]); ``None`` = unbounded."""
     channels_last: bool = True
     """Keep conv weights in channels-last memory format (about 1.5× faster forward + backward on CPU)."""
+    imitation_steps: int = 0
+    """Env steps at the start in which the classical planner labels every state and the actor also imitates
+    it (DAgger-style warm start; not in the paper; 0 = the paper's pure RL). Needs a visnav env, native
+    vectorization."""
+    imitation_coef: float = 1.0
+    """Weight of the cross-entropy to the planner's action during the imitation phase."""
+    expert_mix_start: float = 0.5
+    """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
+    falls linearly to 0 over the imitation phase."""
+    imitation_buffer: int = 100_000
+    """Labelled states kept for replay during the imitation phase (uint8 images: ~16 KiB each at 64×64)."""
+    imitation_batch_size: int = 256
+    """States per replayed imitation minibatch."""
+    imitation_updates: int = 1
+    """Replayed imitation minibatch updates after each rollout update (0 = imitate the rollout only)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -78,6 +100,10 @@ class Config(CommonConfig):
             raise ConfigError(f"gamma: {self.gamma} is outside (0, 1]")
         if not (0.0 <= self.epsilon_end <= 1.0 and 0.0 <= self.epsilon_start <= 1.0):
             raise ConfigError("epsilon_start/epsilon_end: must be in [0, 1]")
+        if not 0.0 <= self.expert_mix_start <= 1.0:
+            raise ConfigError("expert_mix_start: must be in [0, 1]")
+        if self.imitation_steps < 0 or self.imitation_updates < 0 or self.imitation_batch_size < 1:
+            raise ConfigError("imitation_steps/imitation_updates: must not be negative; imitation_batch_size ≥ 1")
 
 
 def advantages(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor, last_value: torch.Tensor,
@@ -113,6 +139,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         unpack(run.restored, policy, optimizer, rng)
 
     obs, _ = envs.reset(seed=run.env_seed)
+    labeller = ExpertLabeller(envs) if cfg.imitation_steps > step else None
+    buffer = LabelledBuffer(cfg.imitation_buffer, obs) if labeller is not None and cfg.imitation_updates else None
     stats: dict[str, Any] = {}
     while step < cfg.total_steps:
         # --- rollout: n_steps batched forward passes (graph kept for the update) -----------------
@@ -120,7 +148,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         lr = cfg.learning_rate * (1.0 - step / cfg.total_steps) if cfg.anneal_lr else cfg.learning_rate
         for group in optimizer.param_groups:
             group["lr"] = lr
-        logps, values, entropies, rewards, dones = [], [], [], [], []
+        imitating = labeller is not None and step < cfg.imitation_steps
+        beta = linear(cfg.expert_mix_start, 0.0, 1.0, step / cfg.imitation_steps) if imitating else 0.0
+        logps, values, entropies, rewards, dones, own, all_logits, labels = [], [], [], [], [], [], [], []
         for _ in range(cfg.n_steps):
             logits, value = policy(obs_tensor(obs))
             dist = torch.distributions.Categorical(logits=logits)
@@ -128,6 +158,15 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             explore = torch.from_numpy(rng.random(cfg.num_envs) < epsilon)
             if explore.any():
                 action = torch.where(explore, torch.from_numpy(rng.integers(0, n_actions, cfg.num_envs)), action)
+            if imitating:
+                label = torch.from_numpy(labeller())
+                if buffer is not None:
+                    buffer.add(obs, label.numpy())
+                by_expert = torch.from_numpy(rng.random(cfg.num_envs) < beta)
+                action = torch.where(by_expert, label, action)
+                own.append((~by_expert).float())
+                all_logits.append(logits)
+                labels.append(label)
             obs, reward, terminated, truncated, info = envs.step(action.numpy())
             reward = torch.as_tensor(reward, dtype=torch.float32) * cfg.reward_scale
             cut = np.flatnonzero(truncated & ~terminated)
@@ -153,19 +192,38 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         target = adv + values_t.detach()
         if cfg.normalize_advantage and adv.numel() > 1:
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        policy_loss = -(adv * torch.stack(logps)).mean()
+        pg = adv * torch.stack(logps)
+        policy_loss = -(pg * torch.stack(own)).sum() / max(1.0, float(torch.stack(own).sum())) if imitating \
+            else -pg.mean()
         value_loss = 0.5 * (target - values_t).pow(2).mean()
         entropy = torch.stack(entropies).mean()
         loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
+        if imitating:
+            bc_loss = imitation_loss(torch.cat(all_logits), torch.cat(labels))
+            loss = loss + cfg.imitation_coef * bc_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
         optimizer.step()
+        if imitating and buffer is not None:
+            for _ in range(cfg.imitation_updates):
+                replay_obs, replay_labels = buffer.sample(cfg.imitation_batch_size, rng)
+                replay_loss = cfg.imitation_coef * imitation_loss(policy(replay_obs)[0], replay_labels)
+                optimizer.zero_grad(set_to_none=True)
+                replay_loss.backward()
+                torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
+                optimizer.step()
+        if labeller is not None and step >= cfg.imitation_steps:
+            labeller, buffer = None, None  # the warm start is over: free the planners and the replay memory
 
         # --- bookkeeping ------------------------------------------------------------------------
         run.logger.progress(step)
         stats = {"losses/policy_loss": policy_loss, "losses/value_loss": value_loss, "losses/entropy": entropy,
                  "losses/grad_norm": grad_norm, "charts/epsilon": epsilon, "charts/learning_rate": lr}
+        if imitating:
+            agree = (torch.cat(all_logits).argmax(1) == torch.cat(labels)).float().mean()
+            stats.update({"losses/imitation_loss": bc_loss, "charts/expert_agreement": agree,
+                          "charts/expert_mix": beta})
         if run.log_due(step):
             _log(run, step, stats)
         if run.eval_due(step):

@@ -7,6 +7,7 @@ run decides where, when and how (atomically, with the resolved config and RNG st
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -74,6 +75,14 @@ class Run:
         self._evaluator: Evaluator | None = None
         self.last_eval: dict[str, float] = {}
         self._last_eval_step = -1
+        self._clock_start = time.perf_counter()
+        self._eval_seconds = 0.0
+        self._wall_before = float(self.restored[1].get("train_wall_s", 0.0)) if self.restored else 0.0
+
+    @property
+    def train_wall_s(self) -> float:
+        """Wall-clock seconds spent training so far (over resumes), evaluations excluded."""
+        return self._wall_before + time.perf_counter() - self._clock_start - self._eval_seconds
 
     @property
     def env_seed(self) -> int:
@@ -82,14 +91,17 @@ class Run:
         return self.cfg.seed + self.start_step
 
     def evaluate(self, step: int, act: ActFn) -> dict[str, float]:
-        """Greedy evaluation on the held-out seeds; logs ``eval/...`` and returns the figures."""
+        """Greedy evaluation on the held-out seeds; logs ``eval/...`` (with ``eval/train_wall_s``, the training
+        wall-clock so far without evaluations) and returns the figures."""
         if self._evaluator is None:
             kwargs = eval_env_kwargs(self.cfg.env_id, self.cfg.env_kwargs, self.cfg.eval_env_kwargs)
             self._evaluator = Evaluator(self.cfg.env_id, kwargs, self.cfg.eval_episodes, self.cfg.eval_seed,
                                         self.cfg.vectorization)
         if step == self._last_eval_step:  # e.g. the final evaluation right after a periodic one
             return self.last_eval
-        result = self._evaluator(act)
+        started = time.perf_counter()
+        result = {**self._evaluator(act), "train_wall_s": self.train_wall_s}
+        self._eval_seconds += time.perf_counter() - started
         self._last_eval_step = step
         self.logger.scalars({f"eval/{k}": v for k, v in result.items() if np.isfinite(v)}, step)
         self.last_eval = result
@@ -99,7 +111,8 @@ class Run:
              generator: np.random.Generator | None = None) -> Path:
         """Checkpoints ``tensors`` plus the config, RNG states and ``meta`` at ``step``."""
         rng_tensors, rng_meta = rng_state(generator)
-        full_meta = {"algo": self.algo, "config": to_dict(self.cfg), "rng": rng_meta, **(meta or {})}
+        full_meta = {"algo": self.algo, "config": to_dict(self.cfg), "rng": rng_meta,
+                     "train_wall_s": self.train_wall_s, **(meta or {})}
         path = save_checkpoint(self.ckpt_dir, step, {**tensors, **rng_tensors}, full_meta, self.cfg.keep_checkpoints)
         self.logger.writer.flush()
         return path

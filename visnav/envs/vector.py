@@ -70,8 +70,8 @@ class VisNavVectorEnv(VectorEnv):
         self.episode_returns = np.zeros(num_envs)
         self.episode_lengths = np.zeros(num_envs, dtype=np.int64)
 
-    def _start_episode(self, i: int) -> None:
-        inst = self._source.draw(self._rngs[i])
+    def _start_episode(self, i: int, index: int | None = None) -> None:
+        inst = self._source.draw(self._rngs[i]) if index is None else self._source.instance(index)
         self.instances[i] = inst
         self.sim.set_conditions(i, inst.weather, inst.lighting)
         self.sim.load_world(i, inst.world)
@@ -81,6 +81,21 @@ class VisNavVectorEnv(VectorEnv):
         self.episode_lengths[i] = 0
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        """Starts every instance's episode.
+
+        Args:
+            seed: one seed (instance ``i`` gets ``seed + i``) or one per instance.
+            options: ``{"instances": [k_0, ..., k_{N-1}]}`` starts instance ``i`` on the ``k_i``-th
+                scenario of a ``suite`` layout's selection (deterministic suite evaluation); later
+                episodes are drawn as usual.
+        """
+        indices = (options or {}).get("instances")
+        if indices is not None:
+            if self.cfg.layout != "suite":
+                raise ValueError("options['instances'] needs layout='suite' (VisNav-Suite-v0)")
+            indices = [int(k) % len(self._source) for k in indices]
+            if len(indices) != self.num_envs:
+                raise ValueError(f"expected {self.num_envs} instance indices, got {len(indices)}")
         if seed is not None:
             seeds = list(seed) if isinstance(seed, (list, tuple)) else [seed + i for i in range(self.num_envs)]
             if len(seeds) != self.num_envs:
@@ -88,7 +103,7 @@ class VisNavVectorEnv(VectorEnv):
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
             self._noise_rng = seeding.np_random(seeds[0] + 7919)[0]
         for i in range(self.num_envs):
-            self._start_episode(i)
+            self._start_episode(i, None if indices is None else indices[i])
         return self._observation(), {}
 
     def step(self, actions):
