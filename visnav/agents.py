@@ -47,21 +47,158 @@ class PolicyAgent:
             return float(self.policy(self._batch(obs))[1][0])
 
 
-def load_agent(path: str | Path) -> PolicyAgent:
+SB3_ALGOS = ("ppo", "sac", "ddpg", "dqn", "transformer-ppo")
+"""Algorithms trained with Stable-Baselines3 (checkpoints hold SB3 state dicts, see :mod:`visnav.algos.sb3_base`)."""
+
+BRAKE_BELOW_MPS = 0.5
+"""A continuous command slower than this (m/s) counts as the discrete ``brake`` action."""
+
+
+def nearest_discrete_action(command: np.ndarray, max_speed: float = 4.0) -> int:
+    """The discrete action (0..5) closest to a continuous ``(steering, speed)`` command in [-1, 1]².
+
+    The command is a steering angle ``command[0]·30°`` (positive = left) and a speed
+    ``(command[1] + 1)/2 · max_speed``. Below :data:`BRAKE_BELOW_MPS` it is ``brake`` (5); otherwise
+    the discrete action with the nearest steering angle (0°, ±15°, ±30°). Used to *record* what a
+    continuous-control policy did in the terms of the discrete metrics (stability, decision accuracy);
+    the continuous command itself is what the env executes.
+    """
+    from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION
+
+    a = np.clip(np.asarray(command, dtype=np.float64).reshape(-1), -1.0, 1.0)
+    if (a[1] + 1.0) * 0.5 * max_speed < BRAKE_BELOW_MPS:
+        return BRAKE_ACTION
+    steer = a[0] * 30.0
+    candidates = ACTION_STEER_DEG[:BRAKE_ACTION]
+    return int(np.argmin(np.abs(candidates - steer)))
+
+
+class SB3Agent:
+    """A Stable-Baselines3 policy (``ppo``, ``sac``, ``ddpg``, ``dqn``, ``transformer-ppo`` checkpoints).
+
+    ``act`` returns what the env's action space takes: an ``int`` for discrete policies (PPO, DQN,
+    Transformer-PPO), a float32 ``(steering, speed)`` array in [-1, 1]² for SAC and DDPG
+    (``continuous`` is then True; :meth:`discrete_action` maps such a command to the nearest of
+    the 6 discrete actions for the discrete metrics).
+
+    ``value(obs)`` is the critic's estimate of the state's value under the greedy policy: PPO's
+    ``V(s)``, DQN's ``max_a Q(s, a)``, SAC's ``min_i Q_i(s, μ(s))`` and DDPG's ``Q(s, μ(s))``.
+
+    Args:
+        policy: the SB3 policy module (``model.policy``), in eval mode.
+        algo: the algorithm name.
+        env_kwargs: the env options the policy was trained with.
+        meta: the checkpoint's metadata.
+    """
+
+    def __init__(self, policy: Any, algo: str, env_kwargs: dict[str, Any], meta: dict[str, Any]) -> None:
+        from gymnasium import spaces
+
+        self.policy = policy
+        self.algo = algo
+        self.env_kwargs = {k: v for k, v in env_kwargs.items() if k in POLICY_ENV_KEYS}
+        self.meta = meta
+        self.continuous = isinstance(policy.action_space, spaces.Box)
+
+    def reset(self) -> None:
+        """The policy has no memory between steps."""
+
+    def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int | np.ndarray:
+        """The policy's action for one raw observation (``int``, or a float32 array if continuous)."""
+        import torch
+
+        with torch.no_grad():
+            action, _ = self.policy.predict(obs, deterministic=deterministic)
+        if self.continuous:
+            return np.asarray(action, dtype=np.float32).reshape(self.policy.action_space.shape)
+        return int(np.asarray(action).reshape(-1)[0])
+
+    def discrete_action(self, command: np.ndarray) -> int:
+        """The nearest discrete action of a continuous command (:func:`nearest_discrete_action`)."""
+        trained = (self.meta.get("config") or {}).get("env_kwargs") or {}
+        max_speed = float((trained.get("action") or {}).get("max_speed", 4.0))
+        return nearest_discrete_action(command, max_speed)
+
+    def value(self, obs: dict[str, np.ndarray]) -> float:
+        """The critic's value of ``obs`` under the greedy policy (see the class docstring)."""
+        import torch
+
+        policy = self.policy
+        with torch.no_grad():
+            tensor, _ = policy.obs_to_tensor(obs)
+            if self.algo in ("ppo", "transformer-ppo"):
+                return float(policy.predict_values(tensor).reshape(-1)[0])
+            if self.algo == "dqn":
+                return float(policy.q_net(tensor).max(dim=1).values[0])
+            action = policy.actor(tensor)
+            q_values = torch.cat(policy.critic(tensor, action), dim=1)
+            return float(q_values.min(dim=1).values[0])
+
+
+def _sb3_policy_class(algo: str):
+    from stable_baselines3 import DDPG, DQN, PPO, SAC
+
+    return {"ppo": PPO, "transformer-ppo": PPO, "sac": SAC, "ddpg": DDPG, "dqn": DQN}[algo]
+
+
+def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any]) -> SB3Agent:
+    """Rebuilds the policy of an SB3 checkpoint (as written by :func:`visnav.algos.sb3_base.save_model`).
+
+    The policy network is rebuilt from the run's config exactly as ``train_sb3`` builds it (same
+    policy class, features extractor, encoder and head widths, same spaces) and its state dict is
+    loaded; optimizers and replay buffers are not needed to act.
+
+    Raises:
+        visnav.algos.checkpoint.CheckpointError: the tensors do not fit the rebuilt policy.
+    """
+    from visnav.algos.checkpoint import CheckpointError, module_state
+    from visnav.algos.envs import make_vector_env
+    from visnav.algos.sb3_base import policy_name
+    from visnav.models.sb3 import VisnavFeaturesExtractor
+
+    algo, cfg = meta["algo"], meta["config"]
+    env = make_vector_env(cfg["env_id"], 1, cfg.get("env_kwargs") or {}, cfg.get("vectorization", "auto"))
+    obs_space, act_space = env.single_observation_space, env.single_action_space
+    env.close()
+    algo_cls = _sb3_policy_class(algo)
+    policy_cls = algo_cls.policy_aliases[policy_name(obs_space)]
+    policy_kwargs = {"features_extractor_class": VisnavFeaturesExtractor,
+                     "features_extractor_kwargs": {"encoder": cfg["encoder"]},
+                     "net_arch": list(cfg.get("net_arch") or (256, 128))}
+    if algo == "ddpg":
+        policy_kwargs["n_critics"] = 1  # as stable_baselines3.DDPG builds its TD3 policy
+    policy = policy_cls(obs_space, act_space, lambda _: float(cfg.get("learning_rate", 3e-4)), **policy_kwargs)
+    try:
+        policy.load_state_dict(module_state("policy", tensors))
+    except (RuntimeError, KeyError) as exc:
+        raise CheckpointError(f"checkpoint does not fit the {algo} policy: {str(exc).splitlines()[0]}") from exc
+    policy.set_training_mode(False)
+    return SB3Agent(policy, algo, dict(cfg.get("env_kwargs") or {}), meta)
+
+
+def load_agent(path: str | Path) -> PolicyAgent | SB3Agent:
     """Load a trained agent from a checkpoint file or run folder.
 
     Args:
-        path: an ``improved-reinforce`` / ``reinforce`` checkpoint (``.safetensors``) or its run
-            folder (the newest checkpoint is used).
+        path: a checkpoint (``.safetensors`` or its ``.json`` sidecar), a ``checkpoints/`` folder or
+            a run folder (then its newest checkpoint), of any ``visnav train`` algorithm:
+            ``improved-reinforce`` / ``reinforce`` give a :class:`PolicyAgent`; ``ppo``, ``sac``,
+            ``ddpg``, ``dqn`` and ``transformer-ppo`` an :class:`SB3Agent`; or ``"pretrained"``, the
+            policy shipped with visnav (:mod:`visnav.pretrained`).
 
     Raises:
         visnav.algos.checkpoint.CheckpointError: missing, truncated or corrupt checkpoint.
     """
+    from visnav.algos.checkpoint import load_checkpoint
     from visnav.algos.torch_base import load_policy
+    from visnav.pretrained import resolve
 
-    p = Path(path)
+    p = resolve(path)
     if p.is_dir() and (p / "checkpoints").is_dir():
         p = p / "checkpoints"
+    tensors, meta = load_checkpoint(p)
+    if meta.get("algo") in SB3_ALGOS:
+        return load_sb3_agent(tensors, meta)
     policy, meta = load_policy(p)
     cfg = meta["config"]
     return PolicyAgent(policy, dict(cfg.get("env_kwargs") or {}), meta)

@@ -18,6 +18,7 @@ VERBS = (
     "visnav.commands.demo",
     "visnav.commands.evaluate",
     "visnav.commands.export",
+    "visnav.commands.reproduce",
     "visnav.commands.prune",
     "visnav.commands.scenarios",
     "visnav.commands.train",

@@ -1,4 +1,5 @@
-"""Residual-attention encoders: ``res_attn`` (the paper's widths) and ``res_attn_lite`` (deployable)."""
+"""Residual-attention encoders: ``res_attn`` (the paper's widths), ``res_attn_lite`` (deployable) and
+``res_noattn`` (``res_attn_lite`` without its attention units: the "+ResBlock" row of the ablation)."""
 
 from __future__ import annotations
 
@@ -31,6 +32,8 @@ class ResAttnConfig:
         residual_init_scale: the last conv of every residual branch starts at this fraction of
             its He-normal init, so that without normalisation layers the trunk starts close to
             identity and activations do not grow with depth.
+        attention: follow every group of ResBlocks with an attention unit (False: ResBlocks only,
+            for the ablation).
     """
 
     stem_channels: tuple[int, ...] = (64, 128, 256)
@@ -43,6 +46,7 @@ class ResAttnConfig:
     sam_kernel: int = 7
     pool_grid: tuple[int, int] = (2, 2)
     residual_init_scale: float = 0.2
+    attention: bool = True
 
 
 PAPER_CONFIG = ResAttnConfig()
@@ -86,6 +90,8 @@ class ResAttnEncoder(nn.Module):
         for _ in range(config.groups):
             for _ in range(config.blocks_per_group):
                 trunk.append(Bottleneck(config.trunk_channels, config.bottleneck_channels, config.separable))
+            if not config.attention:
+                continue
             trunk.append(
                 AttentionUnit(
                     config.trunk_channels,
@@ -137,3 +143,12 @@ def _with(base: ResAttnConfig, overrides: dict) -> ResAttnConfig:
     from dataclasses import replace
 
     return replace(base, **overrides) if overrides else base
+
+
+NOATTN_CONFIG = _with(LITE_CONFIG, {"attention": False})
+
+
+@register_encoder("res_noattn")
+def build_res_noattn(in_shape: tuple[int, int, int], feature_dim: int = FEATURE_DIM, **overrides) -> ResAttnEncoder:
+    """``res_attn_lite``'s stem and ResBlocks without the attention units (the ablation's "+ResBlock")."""
+    return ResAttnEncoder(in_shape, _with(NOATTN_CONFIG, overrides), feature_dim)

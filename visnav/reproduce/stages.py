@@ -1,0 +1,509 @@
+"""The stages of ``visnav reproduce``, each callable on its own with explicit arguments.
+
+Every stage writes its outputs atomically (a temporary file renamed into place, or a training
+run's ``result.json`` written last) and is skipped when its output exists, so an interrupted run
+resumes where it stopped; trainings resume from their newest checkpoint.
+
+Run-directory layout (``out/``)::
+
+    runs/VARIANT/seedS/            visnav train run folders (config, metrics.csv, checkpoints, result.json)
+    records/SUITE/GROUP/AGENT__sS.jsonl   per-episode EpisodeTrace records of one agent and seed
+    curves/VARIANT/seedS/step_N/GROUP.jsonl   learning-curve records of the checkpoint at step N
+    resources.json                 Table 9 measurements and the machine
+    tables/tableK.{csv,md}         Tables 2–10 (and table9_paper, comparison)
+    figures/figK.png               Figs 8–12
+    gifs/SUITE.gif                 one episode of ours per suite, camera beside the map
+    report.md
+
+Building blocks for other jobs: :func:`train_variant`, :func:`agent_factory`, :func:`evaluate_suite`,
+:func:`planner_factory`, :func:`learning_curve`, :func:`measure_resources`, :func:`episode_gif`,
+:func:`write_tables`, :func:`write_figures` and :func:`visnav.reproduce.report.write_report`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from visnav.eval.metrics import aggregate_metrics
+from visnav.eval.records import EpisodeTrace, read_jsonl
+from visnav.eval.runner import AgentFactory
+from visnav.reproduce import figures as F
+from visnav.reproduce import tables as T
+from visnav.reproduce.evaluation import evaluate_to_jsonl
+from visnav.reproduce.presets import OURS, PLANNER, STAGES, VARIANTS, Preset
+from visnav.sim.suite import SUITE_NAMES, suite_groups
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Writes ``text`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+    return path
+
+
+# --------------------------------------------------------------------------- training
+
+
+def run_dir(out: Path, variant: str, seed: int) -> Path:
+    """The run folder of one training."""
+    return Path(out) / "runs" / variant / f"seed{seed}"
+
+
+def train_variant(algo: str, folder: str | Path, config: Mapping[str, Any]) -> Path:
+    """Trains (or resumes) one run into ``folder``; skipped when ``folder/result.json`` exists.
+
+    Args:
+        algo: ``visnav train`` algorithm.
+        folder: run folder.
+        config: the full config (``total_steps``, ``seed``, ``env_id``, ...).
+
+    Returns:
+        The run folder.
+    """
+    from visnav.train import train
+
+    folder = Path(folder)
+    if not (folder / "result.json").exists():
+        train(algo, folder, config=dict(config), resume=True)
+    return folder
+
+
+# --------------------------------------------------------------------------- agents
+
+
+class EvaluatedAgent:
+    """A loaded agent as the reproduction evaluates it.
+
+    The critic value is reported in the env's reward units (divided by the run's ``reward_scale``),
+    and a policy without a trained critic (``reinforce``: its value head never learns) reports none,
+    so that the value metrics are NaN rather than meaningless.
+    """
+
+    def __init__(self, agent: Any, value_scale: float | None) -> None:
+        self.agent = agent
+        self.env_kwargs = dict(getattr(agent, "env_kwargs", {}))
+        self.continuous = bool(getattr(agent, "continuous", False))
+        if value_scale and callable(getattr(agent, "value", None)):
+            self.value = lambda obs: float(agent.value(obs)) / value_scale
+
+    def reset(self) -> None:
+        self.agent.reset()
+
+    def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> Any:
+        return self.agent.act(obs, deterministic=deterministic)
+
+    def discrete_action(self, command: np.ndarray) -> int:
+        return int(self.agent.discrete_action(command))
+
+
+def load_evaluated(checkpoint: str | Path) -> EvaluatedAgent:
+    """``visnav.load_agent(checkpoint)`` wrapped as :class:`EvaluatedAgent`."""
+    from visnav.agents import load_agent
+
+    agent = load_agent(checkpoint)
+    meta = getattr(agent, "meta", {}) or {}
+    cfg = meta.get("config") or {}
+    scale = None if meta.get("algo") == "reinforce" else float(cfg.get("reward_scale", 1.0) or 1.0)
+    return EvaluatedAgent(agent, scale)
+
+
+def agent_factory(checkpoint: str | Path) -> tuple[AgentFactory, dict[str, Any]]:
+    """An agent factory for :func:`evaluate_suite` from a checkpoint, and the env kwargs it needs.
+
+    The checkpoint is loaded on the first call (so a skipped evaluation loads nothing).
+    """
+    holder: dict[str, EvaluatedAgent] = {}
+
+    def get() -> EvaluatedAgent:
+        if "agent" not in holder:
+            holder["agent"] = load_evaluated(checkpoint)
+        return holder["agent"]
+
+    return (lambda env: get()), _LazyKwargs(get)
+
+
+class _LazyKwargs(Mapping):
+    """The agent's env kwargs, loading the agent only when they are read."""
+
+    def __init__(self, get: Callable[[], EvaluatedAgent]) -> None:
+        self._get = get
+
+    def __getitem__(self, key: str) -> Any:
+        return self._get().env_kwargs[key]
+
+    def __iter__(self):
+        return iter(self._get().env_kwargs)
+
+    def __len__(self) -> int:
+        return len(self._get().env_kwargs)
+
+
+def planner_factory(env: Any) -> Any:
+    """The classical planner as an agent, reporting each decision's compute time (``planning_time_s``)."""
+    from visnav.algos.planner import PlannerAgent
+
+    class TimedPlanner(PlannerAgent):
+        @property
+        def planning_time_s(self) -> float:
+            return float(self.planner.planning_time)
+
+    return TimedPlanner(env)
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def records_path(out: Path, suite: str, group: str, agent: str, seed: int) -> Path:
+    """The JSONL file of one (suite group, agent, seed) evaluation."""
+    return Path(out) / "records" / suite / group / f"{agent}__s{seed}.jsonl"
+
+
+def evaluate_suite(factory: AgentFactory, agent: str, seed: int, suite: str, out: str | Path,
+                   episodes_per_group: int | None, split: str = "test", env_kwargs: Mapping[str, Any] | None = None,
+                   expert: bool = False, max_steps: int | None = None, progress: bool = False) -> list[EpisodeTrace]:
+    """Evaluates one agent on every group of ``suite`` into ``out/records/SUITE/GROUP/AGENT__sSEED.jsonl``.
+
+    Args:
+        factory: agent factory (:func:`agent_factory`, :func:`planner_factory`, or any ``env -> agent``).
+        agent: the agent's key (``trace.algo``).
+        seed: its training seed (``trace.seed``).
+        suite: ``sim``, ``extreme``, ``robustness`` or ``urban``.
+        out: run directory.
+        episodes_per_group: the first this many instances of each group (``None``: all).
+        split: ``test`` or ``train``.
+        env_kwargs: env options (the policy's camera resolution).
+        expert: label every step with the planner's action.
+        max_steps: cap on decisions per episode.
+        progress: per-episode progress bar.
+
+    Returns:
+        The records of every group (read back when the files exist).
+    """
+    traces: list[EpisodeTrace] = []
+    for group in suite_groups(suite):
+        path = records_path(Path(out), suite, group.name, agent, seed)
+        traces += evaluate_to_jsonl(path, factory, f"{suite}/{group.name}", split=split, episodes=episodes_per_group,
+                                    algo=agent, train_seed=seed, env_seed=0,
+                                    expert_factory=planner_factory if expert else None,
+                                    env_kwargs=dict(env_kwargs or {}), max_steps=max_steps, progress=progress)
+    return traces
+
+
+def load_records(out: str | Path) -> list[EpisodeTrace]:
+    """Every evaluation record under ``out/records`` (sorted paths, so the order is stable)."""
+    return [t for p in sorted((Path(out) / "records").rglob("*.jsonl")) for t in read_jsonl(p)]
+
+
+# --------------------------------------------------------------------------- learning curves
+
+_STEP = re.compile(r"step_(\d+)\.json$")
+
+
+def learning_curve(run: str | Path, out: str | Path, episodes_per_group: int, split: str = "test",
+                   max_steps: int | None = None) -> list[dict[str, Any]]:
+    """Evaluates every checkpoint of a run on the first instances of each ``sim`` group, with expert labels.
+
+    Records go to ``out/step_N/GROUP.jsonl`` (skipped when they exist).
+
+    Returns:
+        One row per checkpoint: ``step``, ``nsr``, ``accuracy``, ``macro_recall``, ``value_rmse``,
+        ``value_mae``, ``value_accuracy`` and ``episodes``.
+    """
+    from visnav.algos.checkpoint import list_checkpoints
+
+    rows = []
+    for ckpt in list_checkpoints(Path(run) / "checkpoints"):
+        step = int(_STEP.search(ckpt.name).group(1))
+        factory, kwargs = agent_factory(ckpt)
+        traces: list[EpisodeTrace] = []
+        for group in suite_groups("sim"):
+            path = Path(out) / f"step_{step:09d}" / f"{group.name}.jsonl"
+            traces += evaluate_to_jsonl(path, factory, f"sim/{group.name}", split=split, episodes=episodes_per_group,
+                                        algo="curve", env_seed=0, expert_factory=planner_factory,
+                                        env_kwargs=kwargs if not path.exists() else None, max_steps=max_steps)
+        rows.append(curve_row(step, traces))
+    return rows
+
+
+def curve_row(step: int, traces: Sequence[EpisodeTrace]) -> dict[str, Any]:
+    """The learning-curve figures of one checkpoint's records."""
+    m = aggregate_metrics(traces)
+    return {"step": step, "episodes": int(m["episodes"]), "nsr": m["nsr"], "accuracy": m["accuracy"],
+            "macro_recall": m["macro_recall"], "value_rmse": m["value_rmse"], "value_mae": m["value_mae"],
+            "value_accuracy": T.value_accuracy(traces)}
+
+
+def curves_frame(out: str | Path) -> pd.DataFrame:
+    """All learning-curve rows of a run directory (``agent, seed`` + :func:`curve_row` columns)."""
+    rows = []
+    base = Path(out) / "curves"
+    for folder in sorted(base.glob("*/seed*/step_*")):
+        files = sorted(folder.glob("*.jsonl"))
+        if not files:
+            continue
+        traces = [t for f in files for t in read_jsonl(f)]
+        rows.append({"agent": folder.parent.parent.name, "seed": int(folder.parent.name[4:]),
+                     **curve_row(int(folder.name[5:]), traces)})
+    return pd.DataFrame(rows)
+
+
+def training_frame(out: str | Path, name: str) -> pd.DataFrame:
+    """One metric of every run's ``metrics.csv``: ``agent, seed, step, value, wall_s`` (wall clock since the
+    run's first row)."""
+    rows = []
+    for csv in sorted((Path(out) / "runs").glob("*/seed*/metrics.csv")):
+        frame = pd.read_csv(csv)
+        if frame.empty:
+            continue
+        start = float(frame["wall_time"].min())
+        part = frame[frame["name"] == name]
+        for rec in part.itertuples(index=False):
+            rows.append({"agent": csv.parent.parent.name, "seed": int(csv.parent.name[4:]), "step": int(rec.step),
+                         "value": float(rec.value), "wall_s": float(rec.wall_time) - start})
+    return pd.DataFrame(rows, columns=["agent", "seed", "step", "value", "wall_s"])
+
+
+# --------------------------------------------------------------------------- resources, GIFs
+
+
+def measure_resources(checkpoints: Mapping[str, str | Path], path: str | Path, runs: int = 100,
+                      torch_rss: Sequence[str] | None = None) -> dict[str, Any]:
+    """Table 9 measurements of each ``{agent: checkpoint}`` into ``path`` (JSON; skipped when it exists).
+
+    Args:
+        checkpoints: the agents to measure.
+        path: output JSON (``{"machine": ..., "models": [rows]}``).
+        runs: timed calls per latency.
+        torch_rss: agents whose torch-process peak RSS is measured (a fresh process each; ``None``: all).
+    """
+    from visnav.reproduce.resources import machine, measure_agent
+
+    path = Path(path)
+    if path.exists():
+        return json.loads(path.read_text())
+    models = []
+    for agent, ckpt in checkpoints.items():
+        row = measure_agent(ckpt, runs, torch_rss=torch_rss is None or agent in torch_rss)
+        models.append({"algorithm": T.label(agent), "agent": agent, **row})
+    result = {"machine": machine(), "models": models}
+    atomic_write_text(path, json.dumps(result, indent=1, default=float))
+    return result
+
+
+def episode_gif(factory: AgentFactory, suite: str, path: str | Path, env_kwargs: Mapping[str, Any] | None = None,
+                max_frames: int = 120, max_steps: int | None = None, split: str = "test") -> Path:
+    """One greedy episode on the first instance of ``suite`` as a GIF (skipped when ``path`` exists)."""
+    from visnav.reproduce.gif import record_episode, write_gif
+
+    path = Path(path)
+    if not path.exists():
+        frames, _ = record_episode(factory, suite, split, 0, dict(env_kwargs or {}), max_steps=max_steps)
+        write_gif(frames, path, max_frames)
+    return path
+
+
+# --------------------------------------------------------------------------- tables, figures
+
+
+def build_tables(traces: Sequence[EpisodeTrace], resources: Mapping[str, Any] | None) -> dict[str, pd.DataFrame]:
+    """Every table from the records (and Table 9 from the measurements), plus the paper comparison."""
+    tables = {name: build(traces) for name, build in T.BUILDERS.items()}
+    tables["table9"] = T.table9((resources or {}).get("models", []))
+    tables["table9_paper"] = T.table9_paper()
+    tables["comparison"] = T.paper_comparison(tables)
+    return dict(sorted(tables.items(), key=lambda kv: _table_order(kv[0])))
+
+
+def _table_order(name: str) -> tuple[int, str]:
+    digits = re.findall(r"\d+", name)
+    return (int(digits[0]) if digits else 99, name)
+
+
+TABLE_FILES = (*(f"table{k}" for k in range(2, 11)), "table9_paper", "comparison")
+
+
+def write_tables(tables: Mapping[str, pd.DataFrame], folder: str | Path) -> Path:
+    """Writes ``tables`` as ``folder/NAME.md`` + ``.csv`` (into a temporary folder renamed into place)."""
+    from visnav.eval.tables import write_table
+
+    folder = Path(folder)
+    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
+    for name, frame in tables.items():
+        title = T.TITLES.get(name, "Paper's Table 9 claims (Jetson boards)" if name == "table9_paper"
+                             else "Where ours differ from the paper's figures")
+        if frame.columns.empty:
+            frame = pd.DataFrame({"note": ["no records for this table in this run"]})
+        write_table(frame, tmp / name, digits=T.TABLE_DIGITS, title=title)
+    if folder.exists():
+        import shutil
+
+        shutil.rmtree(folder)
+    os.replace(tmp, folder)
+    return folder
+
+
+def write_figures(out: str | Path, traces: Sequence[EpisodeTrace], folder: str | Path) -> dict[str, Path]:
+    """Figs 8–12 from the run directory's curves, training logs and records."""
+    folder = Path(folder)
+    curves = curves_frame(out)
+    runtime = training_frame(out, "charts/SPS")
+    returns = training_frame(out, "charts/episodic_return")
+    paths = {"fig8": F.fig8(curves, folder / "fig8.png"), "fig9": F.fig9(curves, runtime, folder / "fig9.png"),
+             "fig10": F.fig10(curves, folder / "fig10.png"), "fig11": F.fig11(curves, folder / "fig11.png")}
+    ours_train = returns[(returns["agent"] == OURS)] if len(returns) else returns
+    train_series = {f"seed {s}": part.sort_values("step")["value"].to_numpy()
+                    for s, part in ours_train.groupby("seed")} if len(ours_train) else {}
+    tests = [t for t in T.select(traces, "sim", OURS)]
+    test_series = {f"seed {s}": np.array([float(np.sum(t.reward)) for t in tests if t.seed == s])
+                   for s in sorted({t.seed for t in tests})}
+    paths["fig12"] = F.fig12(train_series, test_series, folder / "fig12.png")
+    return paths
+
+
+# --------------------------------------------------------------------------- the whole run
+
+
+def _checkpoints(out: Path, preset: Preset) -> dict[tuple[str, int], Path]:
+    return {(v, s): run_dir(out, v, s) for v in preset.variants for s in preset.seeds}
+
+
+def run_preset(preset: Preset, out: str | Path, progress: bool = True, stages: Sequence[str] | None = None,
+               log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Runs (or resumes) every stage of ``preset`` into ``out``.
+
+    Args:
+        preset: what to train and evaluate.
+        out: run directory.
+        progress: progress bars.
+        stages: subset of :data:`STAGES` (default: all).
+        log: receives one line per finished stage.
+
+    Returns:
+        ``{"out", "seconds": {stage: wall seconds}, "report"}``.
+    """
+    import torch
+
+    from visnav.reproduce.report import write_report
+
+    # One thread: with the cores shared, spin-waiting OpenMP threads make torch up to 50x slower
+    # (see CommonConfig.torch_threads); trainings set it too, but a resumed run may skip them all.
+    torch.set_num_threads(1)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    chosen = list(stages or STAGES)
+    unknown = [s for s in chosen if s not in STAGES]
+    if unknown:
+        raise ValueError(f"unknown stages {unknown}; choose from {', '.join(STAGES)}")
+    seconds: dict[str, float] = {}
+    runs = _checkpoints(out, preset)
+    factories = {key: agent_factory(folder) for key, folder in runs.items()}
+    factories.update({(name, 0): agent_factory(ckpt) for name, ckpt in preset.extra_agents.items()})
+    factories[(PLANNER, 0)] = (planner_factory, {"width": 32, "height": 32})
+    say = log or (lambda line: None)
+
+    def timed(stage: str, fn: Callable[[], Any]) -> Any:
+        start = time.perf_counter()
+        result = fn()
+        seconds[stage] = round(time.perf_counter() - start, 2)
+        say(f"{stage}: {seconds[stage]:.1f} s")
+        return result
+
+    if "train" in chosen:
+        def train_all() -> None:
+            todo = list(runs.items())
+            for (variant, seed), folder in tqdm(todo, desc="train", unit="run", disable=not progress):
+                train_variant(VARIANTS[variant].algo, folder, preset.train_config(variant, seed))
+        timed("train", train_all)
+
+    if "evaluate" in chosen:
+        def evaluate_all() -> None:
+            jobs: list[tuple[str, int, str, Any, Any]] = []
+            for suite in SUITE_NAMES:
+                keys = [(v, s) for v in preset.evaluated(suite) for s in preset.seeds]
+                keys += [(name, 0) for name in preset.extra_agents] + ([(PLANNER, 0)] if preset.planner else [])
+                jobs += [(agent, seed, suite, *factories[(agent, seed)]) for agent, seed in keys]
+            for agent, seed, suite, factory, kwargs in tqdm(jobs, desc="evaluate", unit="job", disable=not progress):
+                episodes = preset.episodes_per_group.get(suite)
+                done = all(records_path(out, suite, g.name, agent, seed).exists() for g in suite_groups(suite))
+                evaluate_suite(factory, agent, seed, suite, out, episodes, preset.split,
+                               None if done else kwargs, suite in preset.expert_suites, preset.max_episode_steps)
+        timed("evaluate", evaluate_all)
+
+    if "curves" in chosen:
+        def curves_all() -> None:
+            todo = [(v, s) for v in preset.curve_variants if v in preset.variants
+                    for s in preset.seeds[:preset.curve_seeds]]
+            for variant, seed in tqdm(todo, desc="learning curves", unit="run", disable=not progress):
+                learning_curve(runs[(variant, seed)], out / "curves" / variant / f"seed{seed}",
+                               preset.curve_episodes_per_group, preset.split, preset.max_episode_steps)
+        timed("curves", curves_all)
+
+    if "resources" in chosen:
+        first = preset.seeds[0]
+        checkpoints = {v: runs[(v, first)] for v in preset.variants}
+        checkpoints.update(preset.extra_agents)
+        timed("resources", lambda: measure_resources(checkpoints, out / "resources.json", preset.latency_runs,
+                                                     preset.rss_variants))
+
+    traces: list[EpisodeTrace] | None = None
+
+    def records() -> list[EpisodeTrace]:
+        nonlocal traces
+        if traces is None:
+            traces = load_records(out)
+        return traces
+
+    def resources() -> dict[str, Any] | None:
+        path = out / "resources.json"
+        return json.loads(path.read_text()) if path.exists() else None
+
+    if "tables" in chosen and not all((out / "tables" / f"{n}.csv").exists() for n in TABLE_FILES):
+        timed("tables", lambda: write_tables(build_tables(records(), resources()), out / "tables"))
+
+    if "figures" in chosen and not all((out / "figures" / f"{n}.png").exists() for n in F.FIGURES):
+        timed("figures", lambda: write_figures(out, records(), out / "figures"))
+
+    if "gifs" in chosen:
+        def gifs_all() -> None:
+            if OURS not in preset.variants:
+                return
+            factory, kwargs = factories[(OURS, preset.seeds[0])]
+            for suite in SUITE_NAMES:
+                path = out / "gifs" / f"{suite}.gif"
+                episode_gif(factory, suite, path, None if path.exists() else kwargs, preset.gif_max_frames,
+                            preset.max_episode_steps, preset.split)
+        timed("gifs", gifs_all)
+
+    report = out / "report.md"
+    if "report" in chosen and not report.exists():
+        timed("report", lambda: write_report(out, preset, build_tables(records(), resources()), resources(),
+                                             seconds_so_far(out, seconds)))
+    if seconds:
+        _merge_times(out, seconds)
+    return {"out": str(out), "seconds": seconds, "report": str(report)}
+
+
+def seconds_so_far(out: Path, seconds: Mapping[str, float]) -> dict[str, float]:
+    """Stage times of this invocation merged over those of earlier (interrupted) invocations."""
+    path = out / "timings.json"
+    earlier = json.loads(path.read_text()) if path.exists() else {}
+    return {**earlier, **seconds}
+
+
+def _merge_times(out: Path, seconds: Mapping[str, float]) -> None:
+    atomic_write_text(out / "timings.json", json.dumps(seconds_so_far(out, seconds), indent=1))
