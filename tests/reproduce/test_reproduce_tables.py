@@ -77,7 +77,8 @@ def test_table5_statistics_over_seeds(sim_traces):
     nsr = frame[frame["metric"] == "nsr"].set_index("analysis")
     assert nsr.loc["anova", "df_between"] == 1 and nsr.loc["anova", "df_within"] == 2
     assert nsr.loc["tukey", "estimate"] == pytest.approx(87.5 - 37.5)  # ours − other
-    assert nsr.loc["p_improvement", "estimate"] == pytest.approx(1.0)
+    # per task: straight ties (100/50 vs 50/100 -> 0.5), curve separates (100/100 vs 0/0 -> 1); mean 0.75
+    assert nsr.loc["p_improvement", "estimate"] == pytest.approx(0.75)
     dev = frame[(frame["metric"] == "path_deviation_rate") & (frame["analysis"] == "p_improvement")]
     assert dev["estimate"].iloc[0] == pytest.approx(1.0)  # lower deviation is better: ours wins
     assert PLANNER not in set(frame["group_x"]) | set(frame["group_y"])

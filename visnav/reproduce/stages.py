@@ -417,10 +417,14 @@ def run_preset(preset: Preset, out: str | Path, progress: bool = True, stages: S
     say = log or (lambda line: None)
 
     def timed(stage: str, fn: Callable[[], Any]) -> Any:
+        before = _file_count(out)
         start = time.perf_counter()
         result = fn()
-        seconds[stage] = round(time.perf_counter() - start, 2)
-        say(f"{stage}: {seconds[stage]:.1f} s")
+        if _file_count(out) != before:  # the stage wrote something (a skipped stage leaves no trace)
+            seconds[stage] = round(time.perf_counter() - start, 2)
+            say(f"{stage}: {seconds[stage]:.1f} s")
+        else:
+            say(f"{stage}: done before, skipped")
         return result
 
     if "train" in chosen:
@@ -496,6 +500,10 @@ def run_preset(preset: Preset, out: str | Path, progress: bool = True, stages: S
     if seconds:
         _merge_times(out, seconds)
     return {"out": str(out), "seconds": seconds, "report": str(report)}
+
+
+def _file_count(root: Path) -> int:
+    return sum(len(files) for _, _, files in os.walk(root))
 
 
 def seconds_so_far(out: Path, seconds: Mapping[str, float]) -> dict[str, float]:
