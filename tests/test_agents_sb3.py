@@ -13,6 +13,7 @@ import visnav
 from visnav.agents import SB3Agent, nearest_discrete_action
 from visnav.algos.checkpoint import CheckpointError, load_checkpoint, module_state
 from visnav.cli import main
+from visnav.eval.records import read_jsonl
 from visnav.train import train
 
 COMMON = dict(env_id="VisNav-Straight-v0", env_kwargs={"width": 32, "height": 32}, total_steps=128, num_envs=2,
@@ -69,6 +70,19 @@ def test_evaluate_cli_takes_an_sb3_checkpoint(runs, capsys):
                  "--episodes", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["algo"] == "dqn" and out["episodes"] == 1 and out["value_rmse"] is not None
+
+
+@pytest.mark.parametrize("algo", ["sac", "ddpg"])
+def test_evaluate_cli_takes_a_continuous_checkpoint(runs, algo, capsys, tmp_path):
+    records = tmp_path / "ep.jsonl"
+    capsys.readouterr()
+    assert main(["evaluate", "--checkpoint", str(runs[algo]), "--suite", "sim", "--split", "test",
+                 "--episodes", "1", "--records", str(records), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["algo"] == algo and out["episodes"] == 1 and out["stability"] is not None
+    (trace,) = read_jsonl(records)
+    assert trace.n_steps > 0 and 0 <= trace.action.min() and trace.action.max() <= 5
+    assert trace.seed == json.loads(next((runs[algo] / "checkpoints").glob("*.json")).read_text())["config"]["seed"]
 
 
 def test_corrupt_sb3_checkpoint_is_a_checkpoint_error(runs, tmp_path):

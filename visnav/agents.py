@@ -40,11 +40,22 @@ class PolicyAgent:
             return int(self.policy.act(self._batch(obs), deterministic=deterministic)[0])
 
     def value(self, obs: dict[str, np.ndarray]) -> float:
-        """The critic's V(s)."""
+        """The critic's V(s) in the env's reward units, or NaN for a policy without a critic.
+
+        ``improved-reinforce`` trains its critic on rewards multiplied by the run's ``reward_scale``,
+        so the value head is divided by it here: the result is comparable with the discounted return
+        of the env's own rewards (the value metrics of :mod:`visnav.eval.metrics`). ``reinforce`` has
+        no critic: it only trains the actor head against a state-independent moving average of the
+        returns, so its value head keeps its initial weights and means nothing; it reports NaN.
+        """
         import torch
 
+        if self.meta.get("algo") == "reinforce":
+            return float("nan")
+        cfg = self.meta.get("config") or {}
         with torch.no_grad():
-            return float(self.policy(self._batch(obs))[1][0])
+            raw = float(self.policy(self._batch(obs))[1][0])
+        return raw / float(cfg.get("reward_scale", 1.0) or 1.0)
 
 
 SB3_ALGOS = ("ppo", "sac", "ddpg", "dqn", "transformer-ppo")

@@ -1,11 +1,14 @@
-"""Shared fixtures for the evaluation-layer tests (no simulator needed).
+"""Shared fixtures for the evaluation-layer tests.
 
-The metric layer works on recorded traces, so these tests never start the simulator.
+The metric layer works on recorded traces (:func:`build_trace`), so those tests never start the
+simulator; :func:`handmade_checkpoint` writes a small untrained policy checkpoint for the agent
+and runner tests.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -58,3 +61,36 @@ def build_trace(n_steps: int = 10, dt: float = 0.1, **overrides: Any) -> Episode
 def make_trace() -> Callable[..., EpisodeTrace]:
     """Factory fixture around :func:`build_trace`."""
     return build_trace
+
+
+HANDMADE_ENV = "VisNav-Straight-v0"
+HANDMADE_ENV_KWARGS = {"width": 32, "height": 32}
+
+
+def handmade_checkpoint(folder: Path, algo: str = "improved-reinforce", reward_scale: float = 1.0, seed: int = 0,
+                        critic_bias: float = 1.5) -> Path:
+    """An untrained ``paper_cnn`` actor-critic saved as a ``visnav train`` checkpoint (run folder ``folder``).
+
+    The weights are seeded (``torch.manual_seed(0)``), so every call builds the same network; the
+    critic's output bias is set to ``critic_bias`` so that V(s) is clearly non-zero.
+
+    Returns:
+        The run folder (``folder``, with ``checkpoints/step_000000000.*``).
+    """
+    import torch
+
+    from visnav.algos.checkpoint import module_tensors, save_checkpoint
+    from visnav.algos.envs import make_vector_env
+    from visnav.algos.torch_base import make_policy
+
+    env = make_vector_env(HANDMADE_ENV, 1, HANDMADE_ENV_KWARGS, "sync")
+    torch.manual_seed(0)
+    policy = make_policy(env.single_observation_space, env.single_action_space, "paper_cnn")
+    env.close()
+    with torch.no_grad():
+        policy.critic[-1].bias.fill_(critic_bias)
+    config = {"env_id": HANDMADE_ENV, "env_kwargs": dict(HANDMADE_ENV_KWARGS), "encoder": "paper_cnn",
+              "vectorization": "sync", "reward_scale": reward_scale, "seed": seed}
+    save_checkpoint(Path(folder) / "checkpoints", 0, module_tensors("policy", policy.state_dict()),
+                    {"algo": algo, "config": config})
+    return Path(folder)

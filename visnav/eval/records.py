@@ -9,6 +9,10 @@ Traces are stored as JSON Lines, one episode per line, with a versioned schema::
 
     {"schema": "visnav.episode", "schema_version": 1, "dt": 0.0667, "time": [...], ...}
 
+``seed`` is the evaluated policy's *training* seed (the statistics use seeds as the unit of
+analysis); the env's per-episode noise seed, when recorded, is ``extra["env_seed"]`` (a free-form
+key, so the schema stays at version 1 and every file written so far reads unchanged).
+
 NaN values are written as JSON ``null`` and infinities as the strings ``"inf"`` / ``"-inf"``
 (strict JSON has neither); both read back exactly.
 :class:`TraceRecorder` builds a trace step by step for evaluation loops.
@@ -152,10 +156,15 @@ class EpisodeTrace:
         scenario_id: Scenario identifier from the suite.
         suite: Evaluation suite name (``sim``, ``extreme``, ``robustness``, ``urban``, ...).
         split: ``train`` or ``test``.
-        seed: Training seed of the evaluated policy (the unit of statistical analysis).
+        seed: Training seed of the evaluated policy (the unit of statistical analysis; 0 for
+            agents without training, such as the classical planner). Not the env's seed: that is
+            ``extra["env_seed"]``.
         algo: Algorithm / policy name.
         dt: Seconds between decision steps.
-        extra: Free-form JSON-serialisable per-episode metadata (weather, lighting, ...).
+        extra: Free-form JSON-serialisable per-episode metadata (weather, lighting, ...). The
+            evaluation runner (:mod:`visnav.eval.runner`) sets ``env_seed`` (the seed the env was
+            reset with: its sensor-noise stream), ``end`` (``goal``, ``collision``, ``battery`` or
+            ``timeout``), ``route_completion`` and ``layout_kind``.
     """
 
     time: np.ndarray

@@ -9,10 +9,8 @@ from typing import Any
 import imageio.v3 as iio
 import numpy as np
 
-from visnav.envs.nav_env import VisNavEnv
-from visnav.envs.suite_source import SuiteSource, suite_env_kwargs
-from visnav.eval.runner import AgentFactory
-from visnav.reproduce.evaluation import _InOrder
+from visnav.eval.records import EpisodeTrace
+from visnav.eval.runner import AgentFactory, run_episode, suite_env
 from visnav.sim.suite import get_suite
 
 DECISION_HZ = 15
@@ -20,34 +18,35 @@ DECISION_HZ = 15
 
 def record_episode(agent_factory: AgentFactory, suite: str, split: str = "test", index: int = 0,
                    env_kwargs: dict[str, Any] | None = None, seed: int = 0,
-                   max_steps: int | None = None) -> tuple[list[np.ndarray], dict[str, Any]]:
+                   max_steps: int | None = None) -> tuple[list[np.ndarray], EpisodeTrace]:
     """Drives instance ``index`` of ``suite``/``split`` greedily and renders every decision.
 
+    The episode is :func:`visnav.eval.runner.run_episode`'s (the same loop as every evaluation),
+    rendering the env after the reset and after each step.
+
+    Args:
+        agent_factory: ``env -> agent``.
+        suite: ``sim``, ``extreme``, ``robustness``, ``urban`` or ``SUITE/GROUP``.
+        split: ``test`` or ``train``.
+        index: which instance of the split.
+        env_kwargs: env options on top of the instance's (the policy's camera).
+        seed: the env's reset seed.
+        max_steps: cap on decisions.
+
     Returns:
-        The frames (camera beside map, (H, W, 3) uint8, the first before any action) and the final
-        ``info`` plus ``steps``.
+        The frames (camera beside map, (H, W, 3) uint8, the first before any action) and the
+        episode's trace.
     """
     inst = get_suite(suite, split)[index]
-    merged = {**inst.env_kwargs, **(env_kwargs or {})}
-    probe = VisNavEnv(layout="suite", **suite_env_kwargs(inst, **merged))
-    env = VisNavEnv(config=probe.cfg, source=_InOrder(SuiteSource(probe.cfg, [inst])), render_mode="rgb_array")
-    probe.close()
+    env = suite_env([inst], env_kwargs, render_mode="rgb_array")
+    frames: list[np.ndarray] = []
     try:
         agent = agent_factory(env)
-        obs, info = env.reset(seed=seed)
-        agent.reset()
-        frames = [env.render()]
-        steps = 0
-        while True:
-            action = agent.act(obs, deterministic=True)
-            obs, _, term, trunc, info = env.step(action)
-            frames.append(env.render())
-            steps += 1
-            if term or trunc or (max_steps is not None and steps >= max_steps):
-                break
+        trace = run_episode(env, agent, None, "gif", seed, suite, split, max_steps=max_steps,
+                            on_step=lambda e: frames.append(e.render()))
     finally:
         env.close()
-    return frames, {**info, "steps": steps, "instance": inst.id}
+    return frames, trace
 
 
 def write_gif(frames: list[np.ndarray], path: str | Path, max_frames: int = 120) -> Path:

@@ -15,7 +15,8 @@ Run-directory layout (``out/``)::
     gifs/SUITE.gif                 one episode of ours per suite, camera beside the map
     report.md
 
-Building blocks for other jobs: :func:`train_variant`, :func:`agent_factory`, :func:`evaluate_suite`,
+Building blocks for other jobs: :func:`train_variant`, :func:`agent_factory`, :func:`evaluate_suite`
+(through :func:`evaluate_to_jsonl`, around the one evaluation loop :func:`visnav.eval.runner.evaluate`),
 :func:`planner_factory`, :func:`learning_curve`, :func:`measure_resources`, :func:`episode_gif`,
 :func:`write_tables`, :func:`write_figures` and :func:`visnav.reproduce.report.write_report`.
 """
@@ -36,11 +37,10 @@ import pandas as pd
 from tqdm import tqdm
 
 from visnav.eval.metrics import aggregate_metrics
-from visnav.eval.records import EpisodeTrace, read_jsonl
-from visnav.eval.runner import AgentFactory
+from visnav.eval.records import EpisodeTrace, read_jsonl, write_jsonl
+from visnav.eval.runner import AgentFactory, evaluate
 from visnav.reproduce import figures as F
 from visnav.reproduce import tables as T
-from visnav.reproduce.evaluation import evaluate_to_jsonl
 from visnav.reproduce.presets import OURS, PLANNER, STAGES, VARIANTS, Preset
 from visnav.sim.suite import SUITE_NAMES, suite_groups
 
@@ -86,52 +86,20 @@ def train_variant(algo: str, folder: str | Path, config: Mapping[str, Any]) -> P
 # --------------------------------------------------------------------------- agents
 
 
-class EvaluatedAgent:
-    """A loaded agent as the reproduction evaluates it.
-
-    The critic value is reported in the env's reward units (divided by the run's ``reward_scale``),
-    and a policy without a trained critic (``reinforce``: its value head never learns) reports none,
-    so that the value metrics are NaN rather than meaningless.
-    """
-
-    def __init__(self, agent: Any, value_scale: float | None) -> None:
-        self.agent = agent
-        self.env_kwargs = dict(getattr(agent, "env_kwargs", {}))
-        self.continuous = bool(getattr(agent, "continuous", False))
-        if value_scale and callable(getattr(agent, "value", None)):
-            self.value = lambda obs: float(agent.value(obs)) / value_scale
-
-    def reset(self) -> None:
-        self.agent.reset()
-
-    def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> Any:
-        return self.agent.act(obs, deterministic=deterministic)
-
-    def discrete_action(self, command: np.ndarray) -> int:
-        return int(self.agent.discrete_action(command))
-
-
-def load_evaluated(checkpoint: str | Path) -> EvaluatedAgent:
-    """``visnav.load_agent(checkpoint)`` wrapped as :class:`EvaluatedAgent`."""
-    from visnav.agents import load_agent
-
-    agent = load_agent(checkpoint)
-    meta = getattr(agent, "meta", {}) or {}
-    cfg = meta.get("config") or {}
-    scale = None if meta.get("algo") == "reinforce" else float(cfg.get("reward_scale", 1.0) or 1.0)
-    return EvaluatedAgent(agent, scale)
-
-
 def agent_factory(checkpoint: str | Path) -> tuple[AgentFactory, dict[str, Any]]:
     """An agent factory for :func:`evaluate_suite` from a checkpoint, and the env kwargs it needs.
 
-    The checkpoint is loaded on the first call (so a skipped evaluation loads nothing).
+    The agent is :func:`visnav.load_agent`'s (its ``value`` is already in the env's reward units,
+    NaN for ``reinforce``). The checkpoint is loaded on the first call (so a skipped evaluation
+    loads nothing).
     """
-    holder: dict[str, EvaluatedAgent] = {}
+    from visnav.agents import load_agent
 
-    def get() -> EvaluatedAgent:
+    holder: dict[str, Any] = {}
+
+    def get() -> Any:
         if "agent" not in holder:
-            holder["agent"] = load_evaluated(checkpoint)
+            holder["agent"] = load_agent(checkpoint)
         return holder["agent"]
 
     return (lambda env: get()), _LazyKwargs(get)
@@ -140,7 +108,7 @@ def agent_factory(checkpoint: str | Path) -> tuple[AgentFactory, dict[str, Any]]
 class _LazyKwargs(Mapping):
     """The agent's env kwargs, loading the agent only when they are read."""
 
-    def __init__(self, get: Callable[[], EvaluatedAgent]) -> None:
+    def __init__(self, get: Callable[[], Any]) -> None:
         self._get = get
 
     def __getitem__(self, key: str) -> Any:
@@ -154,18 +122,55 @@ class _LazyKwargs(Mapping):
 
 
 def planner_factory(env: Any) -> Any:
-    """The classical planner as an agent, reporting each decision's compute time (``planning_time_s``)."""
+    """The classical planner as an agent of ``env`` (it reports each decision's compute time, ``planning_time_s``)."""
     from visnav.algos.planner import PlannerAgent
 
-    class TimedPlanner(PlannerAgent):
-        @property
-        def planning_time_s(self) -> float:
-            return float(self.planner.planning_time)
-
-    return TimedPlanner(env)
+    return PlannerAgent(env)
 
 
 # --------------------------------------------------------------------------- evaluation
+
+
+def atomic_write_jsonl(path: str | Path, traces: Sequence[EpisodeTrace]) -> Path:
+    """Writes ``traces`` to ``path`` through a temporary file and a rename (all or nothing)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write_jsonl(tmp, traces)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def evaluate_to_jsonl(path: str | Path, agent_factory: AgentFactory, suite: str, split: str = "test",
+                      **kwargs: Any) -> list[EpisodeTrace]:
+    """:func:`visnav.eval.runner.evaluate` into the JSONL file ``path``; when ``path`` exists, its records instead.
+
+    The file is written once the whole evaluation is done (atomically), so an interrupted stage
+    leaves no file and is redone on resume.
+
+    Args:
+        path: the JSONL file.
+        agent_factory: ``env -> agent``.
+        suite: ``SUITE`` or ``SUITE/GROUP``.
+        split: ``test`` or ``train``.
+        **kwargs: the other arguments of :func:`visnav.eval.runner.evaluate` (``episodes``, ``seed``,
+            ``algo``, ``train_seed``, ``expert_factory``, ``env_kwargs``, ``max_steps``, ``progress``).
+
+    Returns:
+        The records, in suite order.
+    """
+    path = Path(path)
+    if path.exists():
+        return read_jsonl(path)
+    kwargs.setdefault("progress", False)
+    traces = evaluate(agent_factory, suite, split, **kwargs)
+    atomic_write_jsonl(path, traces)
+    return traces
 
 
 def records_path(out: Path, suite: str, group: str, agent: str, seed: int) -> Path:
@@ -198,7 +203,7 @@ def evaluate_suite(factory: AgentFactory, agent: str, seed: int, suite: str, out
     for group in suite_groups(suite):
         path = records_path(Path(out), suite, group.name, agent, seed)
         traces += evaluate_to_jsonl(path, factory, f"{suite}/{group.name}", split=split, episodes=episodes_per_group,
-                                    algo=agent, train_seed=seed, env_seed=0,
+                                    algo=agent, train_seed=seed, seed=0,
                                     expert_factory=planner_factory if expert else None,
                                     env_kwargs=dict(env_kwargs or {}), max_steps=max_steps, progress=progress)
     return traces
@@ -234,7 +239,7 @@ def learning_curve(run: str | Path, out: str | Path, episodes_per_group: int, sp
         for group in suite_groups("sim"):
             path = Path(out) / f"step_{step:09d}" / f"{group.name}.jsonl"
             traces += evaluate_to_jsonl(path, factory, f"sim/{group.name}", split=split, episodes=episodes_per_group,
-                                        algo="curve", env_seed=0, expert_factory=planner_factory,
+                                        algo="curve", seed=0, expert_factory=planner_factory,
                                         env_kwargs=kwargs if not path.exists() else None, max_steps=max_steps)
         rows.append(curve_row(step, traces))
     return rows
