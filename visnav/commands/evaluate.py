@@ -26,7 +26,7 @@ def _run(args: argparse.Namespace) -> None:
         from visnav.algos.checkpoint import CheckpointError
 
         try:
-            agent = load_agent(args.checkpoint)
+            agent = load_agent("pretrained" if args.pretrained else args.checkpoint)
         except CheckpointError as exc:
             raise CLIError(str(exc)) from exc
         algo = agent.meta.get("algo", "agent") if isinstance(agent.meta.get("algo"), str) else "agent"
@@ -61,7 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Run a trained checkpoint (greedy) or the classical planner over the instances "
                                    "of a named suite and print the SPEC §6 metrics.")
     who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--checkpoint", help="improved-reinforce / reinforce checkpoint file or run folder")
+    who.add_argument("--checkpoint", help="checkpoint file or run folder of any visnav train algorithm")
+    who.add_argument("--pretrained", action="store_true",
+                     help="the pretrained policy shipped with visnav (visnav/assets/pretrained, see its MODEL_CARD.md)")
     who.add_argument("--planner", action="store_true", help="evaluate the privileged classical planner")
     p.add_argument("--suite", required=True, help="sim, extreme, robustness or urban")
     p.add_argument("--split", default="test", choices=["train", "test"], help="which split of the suite")

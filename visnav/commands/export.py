@@ -16,7 +16,7 @@ def _run(args: argparse.Namespace) -> None:
     from visnav.deploy.onnx_export import export_onnx
 
     try:
-        agent = load_agent(args.checkpoint)
+        agent = load_agent("pretrained" if args.pretrained else args.checkpoint)
     except CheckpointError as exc:
         raise CLIError(str(exc)) from exc
     out = Path(args.out)
@@ -30,7 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export", help="export a trained policy to ONNX",
                        description="Export the whole policy (preprocessed RGB-D + state → action logits, value) "
                                    "to ONNX for ONNX Runtime (see docs/models.md, 'Deployment').")
-    p.add_argument("--checkpoint", required=True, help="improved-reinforce / reinforce checkpoint file or run folder")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--checkpoint", help="improved-reinforce / reinforce checkpoint file or run folder")
+    who.add_argument("--pretrained", action="store_true", help="the pretrained policy shipped with visnav")
     p.add_argument("--out", required=True, help="ONNX file to write")
     p.add_argument("--opset", type=int, default=18, help="ONNX opset version")
     p.set_defaults(func=_run)
