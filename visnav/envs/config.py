@@ -16,6 +16,8 @@ from visnav.sim.robot import RobotConfig
 from visnav.sim.scenarios import LAYOUT_KINDS
 
 OBSERVATION_KEYS = ("rgb", "depth", "state")
+#: keys an observation may also hold when asked for (``route``: see :mod:`visnav.envs.route`)
+OPTIONAL_OBSERVATION_KEYS = ("route",)
 
 
 @dataclass(frozen=True)
@@ -52,7 +54,7 @@ class EnvConfig:
         robot: robot model.
         reward: reward terms.
         action: action part (``discrete | continuous | interpolation``).
-        observation_keys: which of ``rgb, depth, state`` the observation holds.
+        observation_keys: which of ``rgb, depth, state`` (and the optional ``route``) the observation holds.
         weather: preset name (``sunny | rain | fog``) or explicit CARLA-style parameters.
         lighting: preset name (``day | night | tunnel``) or explicit parameters.
         noise: sensor noise (all off by default).
@@ -77,9 +79,10 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if self.layout not in (*LAYOUT_KINDS, "suite"):
             raise ConfigError(f"layout: {self.layout!r} is not one of {[*LAYOUT_KINDS, 'suite']}")
+        known = OBSERVATION_KEYS + OPTIONAL_OBSERVATION_KEYS
         for key in self.observation_keys:
-            if key not in OBSERVATION_KEYS:
-                raise ConfigError(f"observation_keys: unknown key {key!r} (known: {', '.join(OBSERVATION_KEYS)})")
+            if key not in known:
+                raise ConfigError(f"observation_keys: unknown key {key!r} (known: {', '.join(known)})")
         if not self.observation_keys:
             raise ConfigError("observation_keys: at least one key is needed")
         if isinstance(self.weather, str) and self.weather not in WEATHER_PRESETS:

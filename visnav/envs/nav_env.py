@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
+from visnav.envs.route import ROUTE_DIM, route_points
 from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource
 from visnav.sim import kernels as K
 from visnav.sim import world as W
@@ -30,6 +31,7 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
         "rgb": spaces.Box(0, 255, shape=(3, h, w), dtype=np.uint8),
         "depth": spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
         "state": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(8,), dtype=np.float32),
+        "route": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(ROUTE_DIM,), dtype=np.float32),
     }
     return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
 
@@ -153,6 +155,8 @@ class VisNavEnv(gym.Env):
                                    self.np_random, sheltered=self.sim.under_roof(0))
         self._last_rgb = rgb
         obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[0].copy()}
+        if "route" in self._keys:
+            obs["route"] = route_points(self.sim, np.zeros(1, dtype=np.int64))[0]
         return {k: obs[k] for k in self._keys}
 
     def scenario_info(self) -> dict[str, Any]:

@@ -20,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.nav_env import make_source, observation_space, step_info
+from visnav.envs.route import route_points
 from visnav.sim import kernels as K
 from visnav.sim.noise import apply_noise
 from visnav.sim.simulator import BatchSimulator
@@ -150,6 +151,8 @@ class VisNavVectorEnv(VectorEnv):
         if self.cfg.noise.enabled:
             rgb, depth = apply_noise(rgb, depth, self.cfg.noise, self._noise_rng, self.cfg.camera.depth_range)
         obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[sel].copy()}
+        if "route" in self._keys:
+            obs["route"] = route_points(self.sim, sel)
         return {k: obs[k] for k in self._keys}
 
     def render(self) -> np.ndarray | None:

@@ -1,0 +1,42 @@
+"""The optional ``route`` observation: look-ahead points of the reference path in the robot frame.
+
+The 8-d ``state`` already holds the robot's cross-track error and heading error to the reference
+path; ``route`` adds where that path goes next — the points ``ROUTE_LOOKAHEAD_M`` metres further
+along it from the robot's projection, as ``(forward, left)`` offsets in the robot frame divided by
+``ROUTE_SCALE_M`` (clipped to ±``STATE_CLIP``, like ``state``). It is the "target waypoints" input of route-following driving agents (e.g. the
+CARLA Leaderboard gives agents their route): a memoryless policy cannot otherwise tell a curve
+that starts in two metres from a straight road before it drifts. Off by default (SPEC §2); ask for
+it with ``observation_keys=("rgb", "depth", "state", "route")``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from visnav.sim import kernels as K
+
+#: arc-length distances ahead of the robot's projection on the path, metres
+ROUTE_LOOKAHEAD_M = (1.0, 2.0, 3.0, 4.5)
+#: offsets are divided by this (so they are O(1), like the standardised ``state``)
+ROUTE_SCALE_M = 4.0
+ROUTE_DIM = 2 * len(ROUTE_LOOKAHEAD_M)
+
+
+def route_points(sim, indices: np.ndarray) -> np.ndarray:
+    """(len(indices), ROUTE_DIM) float32 look-ahead offsets for the simulator instances ``indices``."""
+    out = np.zeros((len(indices), ROUTE_DIM), dtype=np.float32)
+    ahead = np.asarray(ROUTE_LOOKAHEAD_M)
+    for row, i in enumerate(indices):
+        n = int(sim.worlds.path_n[i])
+        if n == 0:
+            continue
+        path = sim.worlds.path[i, :n]
+        robot = sim.robot[i]
+        s = robot[K.R_S] + ahead
+        px = np.interp(s, path[:, 3], path[:, 0])
+        py = np.interp(s, path[:, 3], path[:, 1])
+        dx, dy = px - robot[K.R_X], py - robot[K.R_Y]
+        c, sn = np.cos(robot[K.R_YAW]), np.sin(robot[K.R_YAW])
+        out[row, 0::2] = (c * dx + sn * dy) / ROUTE_SCALE_M
+        out[row, 1::2] = (-sn * dx + c * dy) / ROUTE_SCALE_M
+    return np.clip(out, -K.STATE_CLIP, K.STATE_CLIP, out=out)
