@@ -1,12 +1,13 @@
 """The optional ``route`` observation: look-ahead points of the reference path in the robot frame.
 
 The 8-d ``state`` already holds the robot's cross-track error and heading error to the reference
-path; ``route`` adds where that path goes next — the points ``ROUTE_LOOKAHEAD_M`` metres further
+path; ``route`` adds where that path goes next: the points ``ROUTE_LOOKAHEAD_M`` metres further
 along it from the robot's projection, as ``(forward, left)`` offsets in the robot frame divided by
-``ROUTE_SCALE_M`` (clipped to ±``STATE_CLIP``, like ``state``). It is the "target waypoints" input of route-following driving agents (e.g. the
-CARLA Leaderboard gives agents their route): a memoryless policy cannot otherwise tell a curve
-that starts in two metres from a straight road before it drifts. Off by default (SPEC §2); ask for
-it with ``observation_keys=("rgb", "depth", "state", "route")``.
+``ROUTE_SCALE_M`` (clipped to ±``STATE_CLIP``, like ``state``). It is the "target waypoints" input
+of route-following driving agents (the CARLA Leaderboard, for one, gives agents their route): a
+memoryless policy cannot otherwise tell a curve that starts in two metres from a straight road
+before it drifts. Off by default (SPEC §2); ask for it with
+``observation_keys=("rgb", "depth", "state", "route")``.
 """
 
 from __future__ import annotations
