@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml constraints.txt
 	@touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/visnav demo --out runs/demo
+	$(VENV)/bin/visnav demo --out runs/main
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 --dist loadgroup

@@ -9,10 +9,10 @@ import pytest
 
 from visnav.agents import nearest_discrete_action
 from visnav.algos.planner import PlannerAgent
-from visnav.demo import lane_keeper_action
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import LEFT_15, RIGHT_15, read_jsonl, write_jsonl
 from visnav.eval.runner import evaluate, training_seed
+from visnav.eval.scripted import lane_keeper_action
 from visnav.sim.suite import get_suite
 
 

@@ -17,10 +17,12 @@ The graph of each acting forward pass is kept for the update, so every observati
 the network exactly once (plus one no-grad pass per update for the bootstrap value).
 
 Optional warm start (not in the paper, off by default): for the first ``imitation_steps`` the
-classical planner labels every visited state and the loss gains ``imitation_coef · CE(π, expert)``
-on the rollout plus replayed labelled minibatches (:mod:`visnav.algos.imitation`); with
-probability β (falling linearly to 0) the planner's action is executed instead of the policy's,
-and those steps get no policy-gradient term (they are not samples of π).
+classical planner labels every visited state, and the actor learns ``imitation_coef · CE(π, expert)``
+on the rollout plus replayed labelled minibatches (:mod:`visnav.algos.imitation`) *instead of* the
+policy-gradient term, while the critic learns its TD targets as usual (so the paper's update starts
+from a driving actor and a fitted critic). With probability β (falling linearly to 0) the planner's
+action is executed instead of the policy's (DAgger). After the warm start,
+``finetune_imitation_coef > 0`` keeps a replayed imitation term in each policy-gradient update.
 """
 
 from __future__ import annotations
@@ -77,9 +79,9 @@ class Config(CommonConfig):
     channels_last: bool = True
     """Keep conv weights in channels-last memory format (about 1.5× faster forward + backward on CPU)."""
     imitation_steps: int = 0
-    """Env steps at the start in which the classical planner labels every state and the actor also imitates
-    it (DAgger-style warm start; not in the paper; 0 = the paper's pure RL). Needs a visnav env, native
-    vectorization."""
+    """Env steps at the start in which the classical planner labels every state and the actor imitates it
+    instead of following the policy gradient (DAgger-style warm start; not in the paper; 0 = the paper's pure
+    RL). Needs a visnav env, native vectorization."""
     imitation_coef: float = 1.0
     """Weight of the cross-entropy to the planner's action during the imitation phase."""
     expert_mix_start: float = 0.5
@@ -91,6 +93,10 @@ class Config(CommonConfig):
     """States per replayed imitation minibatch."""
     imitation_updates: int = 1
     """Replayed imitation minibatch updates after each rollout update (0 = imitate the rollout only)."""
+    finetune_imitation_coef: float = 0.0
+    """After the warm start, the weight of a replayed imitation term (one minibatch of the warm start's
+    labelled states) added to each policy-gradient update, which keeps the fine-tuned actor near the planner
+    (DAPG-style, Rajeswaran et al. 2018); 0 = the paper's update alone."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -102,6 +108,8 @@ class Config(CommonConfig):
             raise ConfigError("epsilon_start/epsilon_end: must be in [0, 1]")
         if not 0.0 <= self.expert_mix_start <= 1.0:
             raise ConfigError("expert_mix_start: must be in [0, 1]")
+        if self.finetune_imitation_coef < 0:
+            raise ConfigError("finetune_imitation_coef: must not be negative")
         if self.imitation_steps < 0 or self.imitation_updates < 0 or self.imitation_batch_size < 1:
             raise ConfigError("imitation_steps/imitation_updates: must not be negative; imitation_batch_size ≥ 1")
 
@@ -140,7 +148,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
 
     obs, _ = envs.reset(seed=run.env_seed)
     labeller = ExpertLabeller(envs) if cfg.imitation_steps > step else None
-    buffer = LabelledBuffer(cfg.imitation_buffer, obs) if labeller is not None and cfg.imitation_updates else None
+    keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
+    buffer = LabelledBuffer(cfg.imitation_buffer, obs) if labeller is not None and keep_buffer else None
     stats: dict[str, Any] = {}
     while step < cfg.total_steps:
         # --- rollout: n_steps batched forward passes (graph kept for the update) -----------------
@@ -150,7 +159,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             group["lr"] = lr
         imitating = labeller is not None and step < cfg.imitation_steps
         beta = linear(cfg.expert_mix_start, 0.0, 1.0, step / cfg.imitation_steps) if imitating else 0.0
-        logps, values, entropies, rewards, dones, own, all_logits, labels = [], [], [], [], [], [], [], []
+        logps, values, entropies, rewards, dones, all_logits, labels = [], [], [], [], [], [], []
         for _ in range(cfg.n_steps):
             logits, value = policy(obs_tensor(obs))
             dist = torch.distributions.Categorical(logits=logits)
@@ -162,9 +171,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 label = torch.from_numpy(labeller())
                 if buffer is not None:
                     buffer.add(obs, label.numpy())
-                by_expert = torch.from_numpy(rng.random(cfg.num_envs) < beta)
-                action = torch.where(by_expert, label, action)
-                own.append((~by_expert).float())
+                action = torch.where(torch.from_numpy(rng.random(cfg.num_envs) < beta), label, action)
                 all_logits.append(logits)
                 labels.append(label)
             obs, reward, terminated, truncated, info = envs.step(action.numpy())
@@ -192,15 +199,18 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         target = adv + values_t.detach()
         if cfg.normalize_advantage and adv.numel() > 1:
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        pg = adv * torch.stack(logps)
-        policy_loss = -(pg * torch.stack(own)).sum() / max(1.0, float(torch.stack(own).sum())) if imitating \
-            else -pg.mean()
         value_loss = 0.5 * (target - values_t).pow(2).mean()
         entropy = torch.stack(entropies).mean()
-        loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
-        if imitating:
+        if imitating:  # warm start: the actor imitates the planner; the critic learns as usual
             bc_loss = imitation_loss(torch.cat(all_logits), torch.cat(labels))
-            loss = loss + cfg.imitation_coef * bc_loss
+            policy_loss = cfg.imitation_coef * bc_loss
+        else:
+            policy_loss = -(adv * torch.stack(logps)).mean()
+        loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
+        if not imitating and buffer is not None and cfg.finetune_imitation_coef > 0:
+            replay_obs, replay_labels = buffer.sample(cfg.imitation_batch_size, rng)
+            bc_loss = imitation_loss(policy(replay_obs)[0], replay_labels)
+            loss = loss + cfg.finetune_imitation_coef * bc_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
@@ -214,7 +224,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
                 optimizer.step()
         if labeller is not None and step >= cfg.imitation_steps:
-            labeller, buffer = None, None  # the warm start is over: free the planners and the replay memory
+            labeller = None  # the warm start is over: free the planners (and the replay unless fine-tuning uses it)
+            buffer = buffer if cfg.finetune_imitation_coef > 0 else None
 
         # --- bookkeeping ------------------------------------------------------------------------
         run.logger.progress(step)
@@ -224,6 +235,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             agree = (torch.cat(all_logits).argmax(1) == torch.cat(labels)).float().mean()
             stats.update({"losses/imitation_loss": bc_loss, "charts/expert_agreement": agree,
                           "charts/expert_mix": beta})
+        elif buffer is not None and cfg.finetune_imitation_coef > 0:
+            stats["losses/imitation_loss"] = bc_loss
         if run.log_due(step):
             _log(run, step, stats)
         if run.eval_due(step):

@@ -1,29 +1,44 @@
-"""``visnav demo``: scripted episodes on every layout, written as GIFs and maps."""
+"""``visnav demo``: the main job — the pretrained policy and the planner on the test split, a short
+training with its learning curve, and a report (``make run``)."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
+from visnav.commands import CLIError
+
 
 def _run(args: argparse.Namespace) -> None:
-    from visnav.demo import run_demo
+    from visnav.algos.checkpoint import CheckpointError
+    from visnav.demo import MainJob, run_main
 
-    summary = run_demo(Path(args.out), episodes_per_env=args.episodes, seed=args.seed, width=args.width,
-                       height=args.height)
-    for key, row in summary.items():
-        outcome = "goal" if row["success"] else (f"collision ({row['collision']})" if row["collision"] else "timeout")
-        print(f"{key:24s} return {row['return']:8.1f}  steps {row['steps']:4d}  {outcome}")
-    print(f"GIFs and top-down maps written to {Path(args.out).resolve()}")
+    if args.episodes is not None and not 1 <= args.episodes <= 200:
+        raise CLIError(f"--episodes must be in 1..200, got {args.episodes}")
+    if args.train_steps < 2_000:
+        raise CLIError(f"--train-steps must be at least 2000, got {args.train_steps}")
+    job = MainJob(episodes=args.episodes, train_steps=args.train_steps,
+                  train_imitation_steps=int(0.9 * args.train_steps), curve_every=max(1_000, args.train_steps // 4),
+                  seed=args.seed)
+    try:
+        summary = run_main(Path(args.out), job)
+    except CheckpointError as exc:
+        raise CLIError(str(exc)) from exc
+    for key, value in summary.items():
+        if key.endswith("_nsr"):
+            print(f"{key[:-4]:16s} NSR {value:5.1f} %  (sim suite, test split)")
+    print(f"report: {Path(summary['out']) / 'report.md'}  ({summary['seconds'] / 60:.1f} min)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="drive each layout with a scripted lane keeper; write GIFs and maps",
-                       description="Drive episodes on each layout with a scripted lane-keeping policy and write an "
-                                   "episode GIF (camera beside map) and a top-down PNG for each.")
-    p.add_argument("--out", default="runs/demo", help="output directory")
-    p.add_argument("--episodes", type=int, default=1, help="episodes per layout")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
-    p.add_argument("--width", type=int, default=64, help="camera width in pixels")
-    p.add_argument("--height", type=int, default=64, help="camera height in pixels")
+    p = sub.add_parser("demo", help="the main job: pretrained policy vs planner, a short training, a report",
+                       description="Evaluate the shipped pretrained policy and the classical planner on the 200 "
+                                   "out-of-distribution test scenarios of the sim suite, train improved-reinforce "
+                                   "briefly with the pretrained recipe to show its learning curve, and write "
+                                   "report.md (table as Markdown + CSV, learning-curve PNG, episode GIF). "
+                                   "Resumes an interrupted run in the same --out.")
+    p.add_argument("--out", default="runs/main", help="output directory (default runs/main)")
+    p.add_argument("--episodes", type=int, default=None, help="evaluate only the first N test scenarios (default all)")
+    p.add_argument("--train-steps", type=int, default=40_000, help="env steps of the short training (default 40000)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the short training")
     p.set_defaults(func=_run)

@@ -1,0 +1,25 @@
+# The recipe of the shipped pretrained policy (visnav/assets/pretrained, see its MODEL_CARD.md):
+#   visnav train --algo improved-reinforce --config configs/pretrained.yaml --seed 1 --out runs/pretrained_s1
+# improved-reinforce on the scenario suite's training split (800 instances, out of distribution to the test
+# split), with a planner-labelled DAgger warm start (imitation_*) and then the paper's actor-critic update
+# anchored by a replayed imitation term. Deviations from the paper are listed in docs/training.md.
+env_id: VisNav-Suite-v0
+# 64x64 RGB-D + state, plus the route look-ahead points (visnav.envs.route)
+env_kwargs: {split: train, observation_keys: [rgb, depth, state, route]}
+encoder: paper_cnn
+total_steps: 300000
+num_envs: 16
+seed: 1
+learning_rate: 5.0e-4
+anneal_lr: true
+reward_scale: 0.01
+imitation_steps: 270000
+expert_mix_start: 0.5
+imitation_updates: 4
+imitation_batch_size: 128
+imitation_buffer: 100000
+finetune_imitation_coef: 1.0
+# greedy evaluation on all 200 test-split scenarios (eval/success_rate = NSR / 100, eval/train_wall_s)
+eval_every: 60000
+eval_episodes: 200
+checkpoint_every: 20000
