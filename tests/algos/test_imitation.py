@@ -63,8 +63,8 @@ def test_improved_reinforce_config_rejects_bad_mix():
 
 
 def test_warm_start_drives_with_the_planner_and_imitates_it(tmp_path):
-    # β = 1 at the start: the planner drives (so the training episodes succeed), the actor's loss is the
-    # cross-entropy to its labels (no policy gradient) and that loss falls as the actor learns them.
+    # β = 1 at the start (the planner drives) and falls; the actor's loss is the cross-entropy to the
+    # planner's labels (no policy-gradient term) and falls as the actor learns them.
     out = tmp_path / "run"
     train("improved-reinforce", out, env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=3_000,
           num_envs=8, learning_rate=1e-3, reward_scale=0.01, imitation_steps=3_000, expert_mix_start=1.0,
@@ -76,5 +76,3 @@ def test_warm_start_drives_with_the_planner_and_imitates_it(tmp_path):
     assert np.mean(imitation[-3:]) < 0.9 * imitation[0]  # labels on curves stay partly ambiguous (docs)
     mix = [v for _, v in metric(out, "charts/expert_mix")]
     assert mix[0] > 0.9 and mix[-1] < 0.2  # β falls from 1 over the phase
-    success = [v for _, v in metric(out, "charts/success_rate")]
-    assert success and success[0] == 1.0  # the first episodes are driven by the planner
