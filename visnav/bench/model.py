@@ -194,7 +194,7 @@ def run(json_output: bool = False, runs: int = 200, warmup: int = 30) -> dict[st
     perception = {f"{w}x{h}": measure_perception(h, w, runs, warmup) for h, w in RESOLUTIONS}
     deploy = next(r for r in rows if r["model"].startswith("res_attn_lite pruned") and r["resolution"] == "64x64")
     results = {
-        "machine": _machine(),
+        "machine": machine_info(),
         "models": rows,
         "perception": perception,
         "targets": {
@@ -209,7 +209,8 @@ def run(json_output: bool = False, runs: int = 200, warmup: int = 30) -> dict[st
     return results
 
 
-def _machine() -> dict[str, Any]:
+def machine_info() -> dict[str, Any]:
+    """CPU model, date, Python, torch and ONNX Runtime versions, threads (1)."""
     cpu = platform.processor() or "unknown"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

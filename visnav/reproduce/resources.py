@@ -37,9 +37,9 @@ import numpy as np
 import torch
 torch.set_num_threads(1)
 import visnav
+from visnav.reproduce.resources import observation_for
 agent = visnav.load_agent(sys.argv[1])
-h, w = int(sys.argv[2]), int(sys.argv[3])
-obs = {"rgb": np.zeros((3, h, w), np.uint8), "depth": np.zeros((1, h, w), np.uint8), "state": np.zeros(8, np.float32)}
+obs = observation_for(agent)
 for _ in range(50):
     agent.act(obs)
 print(high_water_mb())
@@ -53,9 +53,7 @@ options = ort.SessionOptions()
 options.intra_op_num_threads = 1
 options.inter_op_num_threads = 1
 session = ort.InferenceSession(sys.argv[1], sess_options=options, providers=["CPUExecutionProvider"])
-h, w = int(sys.argv[2]), int(sys.argv[3])
-feed = {"rgb": np.zeros((1, 3, h, w), np.float32), "depth": np.zeros((1, 1, h, w), np.float32),
-        "state": np.zeros((1, 8), np.float32)}
+feed = {i.name: np.zeros([d if isinstance(d, int) else 1 for d in i.shape], np.float32) for i in session.get_inputs()}
 for _ in range(50):
     session.run(None, feed)
 print(high_water_mb())
@@ -79,12 +77,14 @@ def _timings(fn, runs: int, warmup: int = 5) -> tuple[float, float]:
     return float(np.median(samples) * 1e3), float(np.percentile(samples, 95) * 1e3)
 
 
-def observation(height: int, width: int, seed: int = 0) -> dict[str, np.ndarray]:
-    """A random raw observation of the visnav layout (rgb, depth uint8; state float32)."""
-    rng = np.random.default_rng(seed)
-    return {"rgb": rng.integers(0, 256, (3, height, width), dtype=np.uint8),
-            "depth": rng.integers(0, 256, (1, height, width), dtype=np.uint8),
-            "state": rng.standard_normal(8).astype(np.float32)}
+def observation_for(agent: Any, seed: int = 0) -> dict[str, np.ndarray]:
+    """A random raw observation of the env the agent was trained on (its observation keys and camera)."""
+    from visnav.envs.config import env_config_from_kwargs
+    from visnav.envs.nav_env import observation_space
+
+    space = observation_space(env_config_from_kwargs("suite", dict(agent.env_kwargs)))
+    space.seed(seed)
+    return {k: np.asarray(v) for k, v in space.sample().items()}
 
 
 def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = True) -> dict[str, Any]:
@@ -99,7 +99,7 @@ def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = Tru
     cfg = agent.meta.get("config", {})
     h = int(agent.env_kwargs.get("height", 64))
     w = int(agent.env_kwargs.get("width", 64))
-    obs = observation(h, w)
+    obs = observation_for(agent)
     net = agent.policy
     params = sum(p.numel() for p in net.parameters())
     row: dict[str, Any] = {"algo": agent.meta.get("algo"), "encoder": cfg.get("encoder"), "resolution": f"{w}x{h}",
@@ -125,19 +125,11 @@ def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = Tru
 
 
 def machine() -> dict[str, Any]:
-    """CPU model, cores, Python/torch versions and the date."""
+    """CPU model, cores, Python/torch/ONNX Runtime versions and the date (``visnav bench model``'s record)."""
     import datetime
     import platform
 
-    import torch
+    from visnav.bench.model import machine_info
 
-    cpu = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "date": datetime.datetime.now().isoformat(timespec="seconds"),
-            "python": platform.python_version(), "torch": torch.__version__, "platform": platform.platform()}
+    return {**machine_info(), "cores": os.cpu_count(), "date": datetime.datetime.now().isoformat(timespec="seconds"),
+            "platform": platform.platform()}
