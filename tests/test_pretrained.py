@@ -1,0 +1,59 @@
+"""The shipped pretrained policy: present, small, trained by the recipe in configs/, usable everywhere."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import gymnasium as gym
+import pytest
+
+import visnav
+from visnav.config import load_yaml
+from visnav.pretrained import PRETRAINED_DIR, pretrained_checkpoint
+
+RECIPE = PRETRAINED_DIR.parent.parent.parent / "configs" / "pretrained.yaml"
+
+
+def test_pretrained_is_shipped_small_and_documented():
+    folder = pretrained_checkpoint()
+    weights = sorted(folder.glob("step_*.safetensors"))
+    assert len(weights) == 1
+    assert weights[0].stat().st_size <= 1_000_000  # SPEC §7: ≤ 1 MB of weights after pruning
+    card = (folder / "MODEL_CARD.md").read_text()
+    assert "configs/pretrained.yaml" in card and "NSR" in card
+
+
+def test_pretrained_was_trained_by_the_recipe_in_configs():
+    meta = json.loads(sorted(pretrained_checkpoint().glob("step_*.json"))[0].read_text())
+    recipe = load_yaml(RECIPE)
+    trained = meta["config"]
+    for key, value in recipe.items():
+        if key != "seed":
+            assert trained[key] == value, key
+    assert meta["compressed"]["params_after"] < meta["compressed"]["params_before"]
+
+
+def test_load_agent_pretrained_drives_an_episode():
+    agent = visnav.load_agent("pretrained")
+    env = gym.make("VisNav-Suite-v0", split="test", **agent.env_kwargs)
+    obs, _ = env.reset(seed=0)
+    agent.reset()
+    for _ in range(30):
+        action = agent.act(obs, deterministic=True)
+        assert env.action_space.contains(action)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    assert isinstance(agent.value(obs), float)
+
+
+@pytest.mark.slow
+def test_evaluate_pretrained_cli_prints_nsr():
+    proc = subprocess.run([sys.executable, "-m", "visnav.cli", "evaluate", "--pretrained", "--suite", "sim",
+                           "--split", "test", "--episodes", "2", "--json"], capture_output=True, text=True,
+                          timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["episodes"] == 2 and 0.0 <= result["nsr"] <= 100.0
