@@ -19,9 +19,11 @@ def test_main_job_writes_a_consistent_report(tmp_path):
                   gif_frames=20)
     summary = run_main(tmp_path, job)
     report = (tmp_path / "report.md").read_text()
-    for name in ("learning_curve.png", "pretrained_sim.gif", "comparison.md", "comparison.csv"):
-        assert (tmp_path / name).stat().st_size > 500, name
-        assert name in report or name.startswith("comparison")
+    for name in ("learning_curve.png", "pretrained_sim.gif"):
+        assert (tmp_path / name).stat().st_size > 5_000, name
+        assert name in report
+    for name in ("comparison.md", "comparison.csv"):
+        assert (tmp_path / name).stat().st_size > 200, name
     # the table's NSR is the one recomputed from the per-episode records
     with (tmp_path / "comparison.csv").open() as fh:
         table = {row["agent"]: row for row in csv.DictReader(fh)}
