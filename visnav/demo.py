@@ -86,7 +86,7 @@ def _curve(run: Path) -> dict[str, list[tuple[int, float]]]:
 
 
 def _plot_curve(series: dict[str, list[tuple[int, float]]], path: Path, planner_nsr: float,
-                pretrained_nsr: float) -> Path:
+                pretrained_nsr: float, curve_episodes: int) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -99,7 +99,7 @@ def _plot_curve(series: dict[str, list[tuple[int, float]]], path: Path, planner_
     walls = dict(series.get("eval/train_wall_s", []))
     steps = [s for s, _ in evals]
     nsr = [100 * v for _, v in evals]
-    ax1.plot(steps, nsr, "o-", label="short training (test split)")
+    ax1.plot(steps, nsr, "o-", label=f"short training (first {curve_episodes} test scenarios)")
     ax1.axhline(planner_nsr, color="grey", ls="--", label=f"planner {planner_nsr:.1f} %")
     ax1.axhline(pretrained_nsr, color="green", ls=":", label=f"pretrained {pretrained_nsr:.1f} %")
     ax1.set_xlabel("environment steps")
@@ -158,7 +158,7 @@ def run_main(out: str | Path, job: MainJob | None = None) -> dict[str, Any]:
             for name, r in results.items()]
     write_table(rows, out / "comparison", title="sim suite, test split (out of distribution)")
     curve = _plot_curve(_curve(run), out / "learning_curve.png", results["planner"]["nsr"],
-                        results["pretrained"]["nsr"])
+                        results["pretrained"]["nsr"], job.curve_episodes)
     print("[gif] one episode of the pretrained policy ...", flush=True)
     gif = episode_gif(factory, "sim", out / "pretrained_sim.gif", dict(kwargs), job.gif_frames)
     _write_report(out, results, run, curve, gif)
