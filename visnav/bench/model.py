@@ -68,7 +68,8 @@ print(before, high_water_kib())
 """
 
 
-def _timings(fn, runs: int, warmup: int) -> dict[str, float]:
+def latency_ms(fn, runs: int, warmup: int = 5) -> dict[str, float]:
+    """Median and p95 wall-clock of ``fn()`` in ms over ``runs`` calls after ``warmup`` calls."""
     for _ in range(warmup):
         fn()
     samples = np.empty(runs)
@@ -122,11 +123,11 @@ def measure_policy(
         "flops": _flops(policy, obs_t),
     }
     with torch.no_grad():
-        row["torch"] = _timings(lambda: policy(obs_t), runs, warmup)
+        row["torch"] = latency_ms(lambda: policy(obs_t), runs, warmup)
     path = export_onnx(policy, workdir / f"policy_{id(policy)}_{height}x{width}.onnx")
     row["onnx_file_mb"] = path.stat().st_size / 1e6
     ort_policy = OnnxPolicy(path, intra_op_threads=1)
-    row["ort"] = _timings(lambda: ort_policy(obs_np), runs, warmup)
+    row["ort"] = latency_ms(lambda: ort_policy(obs_np), runs, warmup)
     row["runtime_rss_mb"], row["peak_rss_mb"] = _peak_rss_mb(path, height, width)
     return row
 
@@ -153,7 +154,7 @@ def measure_perception(height: int, width: int, runs: int, warmup: int) -> dict[
         def step(pipeline=pipeline, counter=counter) -> None:
             pipeline({"rgb": frames[next(counter) % len(frames)], "depth": depth, "state": state})
 
-        out[label] = _timings(step, runs, warmup)
+        out[label] = latency_ms(step, runs, warmup)
     return out
 
 

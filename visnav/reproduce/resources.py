@@ -18,7 +18,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -66,17 +65,6 @@ def _subprocess_mb(script: str, *args: str) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def _timings(fn, runs: int, warmup: int = 5) -> tuple[float, float]:
-    for _ in range(warmup):
-        fn()
-    samples = np.empty(runs)
-    for i in range(runs):
-        start = time.perf_counter()
-        fn()
-        samples[i] = time.perf_counter() - start
-    return float(np.median(samples) * 1e3), float(np.percentile(samples, 95) * 1e3)
-
-
 def observation_for(agent: Any, seed: int = 0) -> dict[str, np.ndarray]:
     """A random raw observation of the env the agent was trained on (its observation keys and camera)."""
     from visnav.envs.config import env_config_from_kwargs
@@ -93,6 +81,7 @@ def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = Tru
     from torch.utils.flop_counter import FlopCounterMode
 
     from visnav.agents import PolicyAgent, load_agent
+    from visnav.bench.model import latency_ms
 
     torch.set_num_threads(1)
     agent = load_agent(checkpoint)
@@ -109,7 +98,8 @@ def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = Tru
     with counter:
         agent.act(obs)
     row["flops_m"] = counter.get_total_flops() / 1e6
-    row["act_median_ms"], row["act_p95_ms"] = _timings(lambda: agent.act(obs), runs)
+    act = latency_ms(lambda: agent.act(obs), runs)
+    row["act_median_ms"], row["act_p95_ms"] = act["median_ms"], act["p95_ms"]
     if isinstance(agent, PolicyAgent):
         from visnav.deploy import OnnxPolicy, export_onnx
 
@@ -117,7 +107,8 @@ def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = Tru
             path = export_onnx(agent.policy, Path(tmp) / "policy.onnx")
             ort_policy = OnnxPolicy(path, intra_op_threads=1)
             feed = {k: v[None].astype(np.float32) for k, v in obs.items()}
-            row["ort_median_ms"], row["ort_p95_ms"] = _timings(lambda: ort_policy(feed), runs)
+            ort = latency_ms(lambda: ort_policy(feed), runs)
+            row["ort_median_ms"], row["ort_p95_ms"] = ort["median_ms"], ort["p95_ms"]
             row["ort_peak_rss_mb"] = _subprocess_mb(_ORT_RSS, str(path), str(h), str(w))
     if torch_rss:
         row["torch_peak_rss_mb"] = _subprocess_mb(_TORCH_RSS, str(checkpoint), str(h), str(w))
