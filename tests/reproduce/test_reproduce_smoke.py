@@ -72,7 +72,7 @@ def test_tables_agree_with_each_other(smoke):
     t6 = pd.read_csv(out / "tables" / "table6.csv").set_index("agent")
     ours = "improved_reinforce"
     assert t7.loc[ours, "nsr"] == t2.loc[ours, "nsr"] == t6.loc[ours, "nsr"]
-    assert {"ppo", "sac", "transformer_ppo"} <= set(t7.index) and "ir_resblock" in t6.index
+    assert {"ppo", "sac", "transformer_ppo"} <= set(t7.index) and {"ir_resblock", "ir_attention_only"} <= set(t6.index)
     t5 = pd.read_csv(out / "tables" / "table5.csv")
     assert {"anova", "tukey", "iqm", "p_improvement"} <= set(t5["analysis"])
     t9 = pd.read_csv(out / "tables" / "table9.csv").set_index("agent")

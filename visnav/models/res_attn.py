@@ -1,5 +1,6 @@
-"""Residual-attention encoders: ``res_attn`` (the paper's widths), ``res_attn_lite`` (deployable) and
-``res_noattn`` (``res_attn_lite`` without its attention units: the "+ResBlock" row of the ablation)."""
+"""Residual-attention encoders: ``res_attn`` (the paper's widths), ``res_attn_lite`` (deployable), and the
+ablation's halves of ``res_attn_lite``: ``res_noattn`` (ResBlocks without the attention units, the
+"+ResBlock" row) and ``res_attnonly`` (attention units without the ResBlocks, the "+attention" row)."""
 
 from __future__ import annotations
 
@@ -23,7 +24,8 @@ class ResAttnConfig:
         trunk_channels: width of the residual trunk (256 in the paper).
         bottleneck_channels: ResBlock bottleneck width (64 in the paper).
         groups: number of (three ResBlocks + attention unit) groups.
-        blocks_per_group: ResBlocks per group (three in the paper).
+        blocks_per_group: ResBlocks per group (three in the paper; 0 = attention units only, for the
+            ablation).
         separable: depthwise-separable 3×3 convolutions everywhere after the first conv.
         attention_reduction: channel-attention MLP reduction factor.
         sam_kernel: spatial-attention kernel size.
@@ -152,3 +154,12 @@ NOATTN_CONFIG = _with(LITE_CONFIG, {"attention": False})
 def build_res_noattn(in_shape: tuple[int, int, int], feature_dim: int = FEATURE_DIM, **overrides) -> ResAttnEncoder:
     """``res_attn_lite``'s stem and ResBlocks without the attention units (the ablation's "+ResBlock")."""
     return ResAttnEncoder(in_shape, _with(NOATTN_CONFIG, overrides), feature_dim)
+
+
+ATTNONLY_CONFIG = _with(LITE_CONFIG, {"blocks_per_group": 0})
+
+
+@register_encoder("res_attnonly")
+def build_res_attnonly(in_shape: tuple[int, int, int], feature_dim: int = FEATURE_DIM, **overrides) -> ResAttnEncoder:
+    """``res_attn_lite``'s stem and attention units without the ResBlocks (the ablation's "+attention")."""
+    return ResAttnEncoder(in_shape, _with(ATTNONLY_CONFIG, overrides), feature_dim)

@@ -52,6 +52,8 @@ TABLE6_NSR: dict[str, float] = {
     "improved_reinforce": 92.5,
     "ir_resblock": 92.5 - TABLE6_FULL_OVER_RESBLOCK_NSR,
     "ir_aca": 92.5 - TABLE6_FULL_OVER_RESBLOCK_NSR - TABLE6_DELTAS["ir_resblock"]["nsr"],
+    "ir_attention_only": (92.5 - TABLE6_FULL_OVER_RESBLOCK_NSR - TABLE6_DELTAS["ir_resblock"]["nsr"]
+                          + TABLE6_DELTAS["ir_attention_only"]["nsr"]),
 }
 """NSR per ablation row: the full model's 92.5 (Table 2) and values *derived* from the stated differences."""
 

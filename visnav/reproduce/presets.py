@@ -43,6 +43,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant(OURS, "Improved REINFORCE (ours)", "improved-reinforce", {"encoder": "res_attn_lite"}),
     Variant("ir_aca", "+ACA", "improved-reinforce", {"encoder": "paper_cnn"}),
     Variant("ir_resblock", "+ACA +ResBlock", "improved-reinforce", {"encoder": "res_noattn"}),
+    Variant("ir_attention_only", "+ACA +attention", "improved-reinforce", {"encoder": "res_attnonly"}),
     # the paper's comparison setting for REINFORCE: lr 1e-3, γ 0.98 (configs/reinforce_comparison.yaml)
     Variant("reinforce", "REINFORCE", "reinforce", {"encoder": "paper_cnn", "learning_rate": 1e-3, "gamma": 0.98}),
     Variant("ddpg", "DDPG", "ddpg"),
@@ -55,7 +56,7 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
 
 TABLE_VARIANTS: dict[str, tuple[str, ...]] = {
     "table2": (OURS, "reinforce", "ddpg", "dqn"),
-    "table6": ("reinforce", "ir_aca", "ir_resblock", OURS),
+    "table6": ("reinforce", "ir_aca", "ir_resblock", "ir_attention_only", OURS),
     "table7": ("ppo", "sac", "transformer_ppo", OURS),
     "table8": (OURS, "reinforce", "ddpg", "transformer_ppo"),
     "curves": (OURS, "reinforce", "ddpg", "dqn"),
@@ -171,7 +172,10 @@ class Preset:
         return tuple(v for v in self.suites.get(suite, ()) if v in self.variants)
 
 
-_IR = ("improved_reinforce", "ir_aca", "ir_resblock")
+_IR = ("improved_reinforce", "ir_aca", "ir_resblock", "ir_attention_only")
+PRETRAINED_EXTRA = _frozen({"pretrained": "pretrained"})
+"""The policy shipped with visnav (visnav/assets/pretrained), evaluated beside the trained variants at its own
+resolution and observation keys."""
 
 SMOKE = Preset(
     name="smoke",
@@ -226,6 +230,7 @@ QUICK = Preset(
     curve_episodes_per_group=3,
     latency_runs=100,
     gif_max_frames=120,
+    extra_agents=PRETRAINED_EXTRA,
 )
 """≤ 60 min on 2 cores: policies that learn something; too few instances for tight confidence intervals."""
 
@@ -246,6 +251,7 @@ FULL = Preset(
     curve_episodes_per_group=10,
     latency_runs=200,
     gif_max_frames=200,
+    extra_agents=PRETRAINED_EXTRA,
 )
 """The paper's protocol (5 seeds, every test instance, 64×64); not meant for the 2-core machine."""
 
