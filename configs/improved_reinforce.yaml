@@ -71,3 +71,26 @@ normalize_advantage: false
 value_bounds: null
 # Keep conv weights in channels-last memory format (about 1.5× faster forward + backward on CPU).
 channels_last: true
+# Env steps at the start in which the classical planner labels every state and the actor imitates it instead of
+# following the policy gradient (DAgger-style warm start; not in the paper; 0 = the paper's pure RL). Needs a
+# visnav env, native vectorization.
+imitation_steps: 0
+# Weight of the cross-entropy to the planner's targets during the imitation phase.
+imitation_coef: 1.0
+# Imitation targets: 0 = the planner's action (one-hot); > 0 = softmax of minus the planner's cost of each first
+# action over this temperature (cost units: a near-tie is ~0.05, a predicted collision ~1000), which spreads
+# near-ties and tells the actor which actions are fatal.
+imitation_temperature: 0.0
+# DAgger β at the start: probability that the planner's action is executed instead of the policy's; falls
+# linearly to 0 over the imitation phase.
+expert_mix_start: 0.5
+# Labelled states kept for replay during the imitation phase (uint8 images: ~16 KiB each at 64×64).
+imitation_buffer: 100000
+# States per replayed imitation minibatch.
+imitation_batch_size: 256
+# Replayed imitation minibatch updates after each rollout update (0 = imitate the rollout only).
+imitation_updates: 1
+# After the warm start, the weight of a replayed imitation term (one minibatch of the warm start's labelled
+# states) added to each policy-gradient update, which keeps the fine-tuned actor near the planner (DAPG-style,
+# Rajeswaran et al. 2018); 0 = the paper's update alone.
+finetune_imitation_coef: 0.0

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from tests.algos.conftest import FAST_ENV, metric
 from visnav.algos.envs import make_vector_env
-from visnav.algos.imitation import ExpertLabeller, LabelledBuffer
+from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, imitation_loss, soft_targets
 from visnav.algos.planner import ClassicalPlanner
 from visnav.config import ConfigError
 from visnav.train import train
@@ -19,23 +20,48 @@ def _batch(values: list[int]) -> dict[str, np.ndarray]:
             "state": v.astype(np.float32)[:, None]}
 
 
-def test_buffer_overwrites_the_oldest_states_and_keeps_labels_aligned():
-    buf = LabelledBuffer(5, _batch([0, 0]))
-    buf.add(_batch([1, 2, 3]), np.array([1, 2, 3]))
+def _onehot(values: list[int], n: int = 8) -> np.ndarray:
+    return np.eye(n, dtype=np.float32)[values]
+
+
+def test_buffer_overwrites_the_oldest_states_and_keeps_targets_aligned():
+    buf = LabelledBuffer(5, _batch([0, 0]), n_actions=8)
+    buf.add(_batch([1, 2, 3]), _onehot([1, 2, 3]))
     assert buf.size == 3
-    buf.add(_batch([4, 5, 6, 7]), np.array([4, 5, 6, 7]))
+    buf.add(_batch([4, 5, 6, 7]), _onehot([4, 5, 6, 7]))
     assert buf.size == 5
-    assert sorted(buf.actions.tolist()) == [3, 4, 5, 6, 7]  # 1 and 2 were overwritten
-    obs, labels = buf.sample(64, np.random.default_rng(0))
+    assert sorted(buf.targets.argmax(1).tolist()) == [3, 4, 5, 6, 7]  # 1 and 2 were overwritten
+    obs, targets = buf.sample(64, np.random.default_rng(0))
     assert obs["rgb"].dtype.is_floating_point is False and obs["rgb"].shape == (5, 3, 1, 1)
-    # every sampled state carries its own label
-    np.testing.assert_array_equal(obs["state"][:, 0].numpy().astype(int), labels.numpy())
-    np.testing.assert_array_equal(obs["rgb"][:, 0, 0, 0].numpy().astype(int), labels.numpy())
+    # every sampled state carries its own target
+    labels = targets.argmax(1).numpy()
+    np.testing.assert_array_equal(obs["state"][:, 0].numpy().astype(int), labels)
+    np.testing.assert_array_equal(obs["rgb"][:, 0, 0, 0].numpy().astype(int), labels)
 
 
 def test_buffer_rejects_zero_capacity():
     with pytest.raises(ConfigError, match="imitation_buffer"):
-        LabelledBuffer(0, _batch([0]))
+        LabelledBuffer(0, _batch([0]), n_actions=6)
+
+
+def test_soft_targets_rank_actions_by_cost():
+    costs = np.array([[0.0, 0.05, 1.0, 1000.0, 0.0, 3.0], [5.0, 5.0, 5.0, 5.0, 5.0, 5.0]])
+    t = soft_targets(costs, 0.1)
+    np.testing.assert_allclose(t.sum(1), 1.0, rtol=1e-6)
+    np.testing.assert_allclose(t[0, 1] / t[0, 0], np.exp(-0.5), rtol=1e-5)  # a near-tie keeps mass
+    assert t[0, 3] == 0.0 and t[0, 0] == t[0, 4]  # a predicted collision gets none; equal costs, equal mass
+    np.testing.assert_allclose(t[1], 1 / 6, rtol=1e-6)  # all equal: uniform
+    assert np.argmax(soft_targets(costs, 10.0)[0]) in (0, 4) and soft_targets(costs, 10.0)[0, 3] < 1e-20
+
+
+def test_imitation_loss_is_cross_entropy_for_one_hot_and_soft_targets():
+    logits = torch.tensor([[2.0, 0.0, -1.0], [0.5, 0.5, 3.0]])
+    labels = torch.tensor([0, 2])
+    np.testing.assert_allclose(imitation_loss(logits, torch.eye(3)[labels]).item(),
+                               torch.nn.functional.cross_entropy(logits, labels).item(), rtol=1e-6)
+    soft = torch.tensor([[0.5, 0.5, 0.0], [0.2, 0.0, 0.8]])
+    expected = -(soft * torch.log_softmax(logits, 1)).sum(1).mean()
+    np.testing.assert_allclose(imitation_loss(logits, soft).item(), expected.item(), rtol=1e-6)
 
 
 def test_labeller_matches_a_planner_driving_the_same_instance():
@@ -45,10 +71,26 @@ def test_labeller_matches_a_planner_driving_the_same_instance():
     reference = ClassicalPlanner()
     reference.reset(envs.sim, 1)
     for _ in range(30):
-        labels = labeller()
+        labels, targets = labeller()
         assert labels.shape == (2,) and labels.dtype == np.int64
         assert labels[1] == reference.act(envs.sim, 1)
+        np.testing.assert_array_equal(targets.argmax(1), labels)  # one-hot at temperature 0
         envs.step(labels)
+
+
+def test_soft_labeller_puts_the_most_mass_on_the_planners_action():
+    envs = make_vector_env("VisNav-Curve-v0", 3, FAST_ENV)
+    envs.reset(seed=3)
+    labeller = ExpertLabeller(envs, temperature=0.2)
+    spread = []
+    for _ in range(40):
+        labels, targets = labeller()
+        assert targets.shape == (3, 6) and np.allclose(targets.sum(1), 1.0, rtol=1e-5)
+        # the planner's choice is the cheapest action, so it gets the largest share (ties aside)
+        np.testing.assert_allclose(targets[np.arange(3), labels], targets.max(1), rtol=1e-6)
+        spread.append((targets > 0.05).sum(1))
+        envs.step(labels)
+    assert np.mean(spread) > 1.2  # near-ties share the mass: not one-hot
 
 
 def test_labeller_needs_the_native_vector_env():

@@ -83,7 +83,11 @@ class Config(CommonConfig):
     instead of following the policy gradient (DAgger-style warm start; not in the paper; 0 = the paper's pure
     RL). Needs a visnav env, native vectorization."""
     imitation_coef: float = 1.0
-    """Weight of the cross-entropy to the planner's action during the imitation phase."""
+    """Weight of the cross-entropy to the planner's targets during the imitation phase."""
+    imitation_temperature: float = 0.0
+    """Imitation targets: 0 = the planner's action (one-hot); > 0 = softmax of minus the planner's cost of each
+    first action over this temperature (cost units: a near-tie is ~0.05, a predicted collision ~1000), which
+    spreads near-ties and tells the actor which actions are fatal."""
     expert_mix_start: float = 0.5
     """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
     falls linearly to 0 over the imitation phase."""
@@ -110,6 +114,8 @@ class Config(CommonConfig):
             raise ConfigError("expert_mix_start: must be in [0, 1]")
         if self.finetune_imitation_coef < 0:
             raise ConfigError("finetune_imitation_coef: must not be negative")
+        if self.imitation_temperature < 0:
+            raise ConfigError("imitation_temperature: must not be negative")
         if self.imitation_steps < 0 or self.imitation_updates < 0 or self.imitation_batch_size < 1:
             raise ConfigError("imitation_steps/imitation_updates: must not be negative; imitation_batch_size ≥ 1")
 
@@ -147,9 +153,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         unpack(run.restored, policy, optimizer, rng)
 
     obs, _ = envs.reset(seed=run.env_seed)
-    labeller = ExpertLabeller(envs) if cfg.imitation_steps > step else None
+    labeller = ExpertLabeller(envs, cfg.imitation_temperature) if cfg.imitation_steps > step else None
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
-    buffer = LabelledBuffer(cfg.imitation_buffer, obs) if labeller is not None and keep_buffer else None
+    buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     stats: dict[str, Any] = {}
     while step < cfg.total_steps:
         # --- rollout: n_steps batched forward passes (graph kept for the update) -----------------
@@ -159,7 +165,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             group["lr"] = lr
         imitating = labeller is not None and step < cfg.imitation_steps
         beta = linear(cfg.expert_mix_start, 0.0, 1.0, step / cfg.imitation_steps) if imitating else 0.0
-        logps, values, entropies, rewards, dones, all_logits, labels = [], [], [], [], [], [], []
+        logps, values, entropies, rewards, dones, all_logits, labels, targets = [], [], [], [], [], [], [], []
         for _ in range(cfg.n_steps):
             logits, value = policy(obs_tensor(obs))
             dist = torch.distributions.Categorical(logits=logits)
@@ -168,12 +174,14 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             if explore.any():
                 action = torch.where(explore, torch.from_numpy(rng.integers(0, n_actions, cfg.num_envs)), action)
             if imitating:
-                label = torch.from_numpy(labeller())
+                label, target = labeller()
                 if buffer is not None:
-                    buffer.add(obs, label.numpy())
+                    buffer.add(obs, target)
+                label = torch.from_numpy(label)
                 action = torch.where(torch.from_numpy(rng.random(cfg.num_envs) < beta), label, action)
                 all_logits.append(logits)
                 labels.append(label)
+                targets.append(torch.from_numpy(target))
             obs, reward, terminated, truncated, info = envs.step(action.numpy())
             reward = torch.as_tensor(reward, dtype=torch.float32) * cfg.reward_scale
             cut = np.flatnonzero(truncated & ~terminated)
@@ -202,14 +210,14 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         value_loss = 0.5 * (target - values_t).pow(2).mean()
         entropy = torch.stack(entropies).mean()
         if imitating:  # warm start: the actor imitates the planner; the critic learns as usual
-            bc_loss = imitation_loss(torch.cat(all_logits), torch.cat(labels))
+            bc_loss = imitation_loss(torch.cat(all_logits), torch.cat(targets))
             policy_loss = cfg.imitation_coef * bc_loss
         else:
             policy_loss = -(adv * torch.stack(logps)).mean()
         loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
         if not imitating and buffer is not None and cfg.finetune_imitation_coef > 0:
-            replay_obs, replay_labels = buffer.sample(cfg.imitation_batch_size, rng)
-            bc_loss = imitation_loss(policy(replay_obs)[0], replay_labels)
+            replay_obs, replay_targets = buffer.sample(cfg.imitation_batch_size, rng)
+            bc_loss = imitation_loss(policy(replay_obs)[0], replay_targets)
             loss = loss + cfg.finetune_imitation_coef * bc_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -217,8 +225,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         optimizer.step()
         if imitating and buffer is not None:
             for _ in range(cfg.imitation_updates):
-                replay_obs, replay_labels = buffer.sample(cfg.imitation_batch_size, rng)
-                replay_loss = cfg.imitation_coef * imitation_loss(policy(replay_obs)[0], replay_labels)
+                replay_obs, replay_targets = buffer.sample(cfg.imitation_batch_size, rng)
+                replay_loss = cfg.imitation_coef * imitation_loss(policy(replay_obs)[0], replay_targets)
                 optimizer.zero_grad(set_to_none=True)
                 replay_loss.backward()
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)

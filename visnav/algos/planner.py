@@ -232,6 +232,9 @@ class ClassicalPlanner:
         map_time: wall-clock seconds spent building the last planning map (not part of a
             decision; cached per world).
         last_costs: costs of the candidates at the last decision.
+        last_action_costs: (6,) the lowest candidate cost of each first action at the last decision
+            (the chosen action's is exact; the others are lower bounds where the trap check did not
+            reach them). Their softmax gives imitation targets that rank every action, not just the best.
     """
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
@@ -240,6 +243,7 @@ class ClassicalPlanner:
         self.planning_times: list[float] = []
         self.map_time = 0.0
         self.last_costs = np.zeros(0)
+        self.last_action_costs = np.full(N_ACTIONS, np.inf)
         self._sim: BatchSimulator | None = None
         self._index = 0
         self._horizon_s = self.config.local.horizon_s
@@ -375,6 +379,9 @@ class ClassicalPlanner:
                           pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, wb.goal[i],
                           self._params, trapped))
         self.last_costs = total
+        action_costs = self.last_action_costs
+        action_costs[:] = np.inf
+        np.minimum.at(action_costs, first, total)
         self._plan = (sequences[best].copy(), segments[best].copy())
         if first[best] != sequences[best, 0]:
             self._plan = None  # a pursuit segment is re-planned from scratch
@@ -488,6 +495,12 @@ class BatchExpert:
             if mask is None or mask[i]:
                 out[i] = self._planners[i].act(sim, i)
         return out
+
+    n_actions = N_ACTIONS
+
+    def action_costs(self) -> np.ndarray:
+        """(N, 6) every instance's :attr:`ClassicalPlanner.last_action_costs` of its last decision."""
+        return np.stack([p.last_action_costs for p in self._planners])
 
 
 def is_deadlocked(target: Any, index: int = 0) -> bool:
