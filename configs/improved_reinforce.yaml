@@ -81,6 +81,9 @@ imitation_coef: 1.0
 # action over this temperature (cost units: a near-tie is ~0.05, a predicted collision ~1000), which spreads
 # near-ties and tells the actor which actions are fatal.
 imitation_temperature: 0.0
+# Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a function
+# of the current state alone; False = the planner exactly as it drives.
+imitation_memoryless: false
 # DAgger β at the start: probability that the planner's action is executed instead of the policy's; falls
 # linearly to 0 over the imitation phase.
 expert_mix_start: 0.5

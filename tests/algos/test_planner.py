@@ -12,6 +12,7 @@ from visnav.algos.planner import (
     BatchExpert,
     ClassicalPlanner,
     PlannerAgent,
+    PlannerConfig,
     _shift_plan,
     candidate_sequences,
     expert_action,
@@ -126,6 +127,35 @@ def test_works_from_a_simulator_and_index_and_labels_a_vector_env():
     assert 0 <= single.act() <= 5
     assert single.planning_time > 0.0
     assert single.global_path().shape[1] == 2
+    venv.close()
+
+
+def test_memoryless_planner_decides_from_the_state_alone():
+    # Drive with random actions; at every state a planner that has labelled the whole trajectory and a
+    # fresh one give the same action and per-action costs when memoryless, and (at some states) not when
+    # the planner keeps its hysteresis.
+    venv = gym.make_vec("VisNav-Curve-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32, height=32)
+    venv.reset(seed=4)
+    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
+    config = PlannerConfig().memoryless()
+    assert config.local.switch_cost == 0.0 and not config.local.warm_start
+    running, running_hyst = ClassicalPlanner(config), ClassicalPlanner()
+    running.reset(sim, 0)
+    running_hyst.reset(sim, 0)
+    rng = np.random.default_rng(0)
+    differs = 0
+    for _ in range(40):
+        fresh, fresh_hyst = ClassicalPlanner(config), ClassicalPlanner()
+        fresh.reset(sim, 0)
+        fresh_hyst.reset(sim, 0)
+        assert running.act(sim, 0) == fresh.act(sim, 0)
+        np.testing.assert_allclose(running.last_action_costs, fresh.last_action_costs)
+        running_hyst.act(sim, 0)
+        fresh_hyst.act(sim, 0)
+        differs += not np.allclose(running_hyst.last_action_costs, fresh_hyst.last_action_costs)
+        assert np.isfinite(fresh.last_action_costs).all()
+        venv.step(rng.integers(0, 3, size=1))
+    assert differs > 0
     venv.close()
 
 

@@ -35,13 +35,16 @@ class ExpertLabeller:
         temperature: 0 = one-hot targets on the planner's action; > 0 = ``softmax(−(c − min c) / T)``
             over the planner's per-action costs ``c`` (cost units; a typical near-tie is ~0.05, a
             predicted collision ~1000).
+        memoryless: label with the planner's :meth:`~visnav.algos.planner.PlannerConfig.memoryless`
+            variant, so a label depends on the state only, not on the labeller's previous decisions
+            (which the learner did not necessarily follow).
 
     Raises:
         ConfigError: the env is not visnav's native vector env, or the temperature is negative.
     """
 
-    def __init__(self, envs: Any, temperature: float = 0.0) -> None:
-        from visnav.algos.planner import BatchExpert
+    def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False) -> None:
+        from visnav.algos.planner import BatchExpert, PlannerConfig
 
         sim = getattr(getattr(envs, "unwrapped", envs), "sim", None)
         if sim is None:
@@ -49,7 +52,7 @@ class ExpertLabeller:
         if temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
         self.sim = sim
-        self.expert = BatchExpert()
+        self.expert = BatchExpert(PlannerConfig().memoryless() if memoryless else None)
         self.temperature = temperature
 
     def __call__(self) -> tuple[np.ndarray, np.ndarray]:

@@ -88,6 +88,9 @@ class Config(CommonConfig):
     """Imitation targets: 0 = the planner's action (one-hot); > 0 = softmax of minus the planner's cost of each
     first action over this temperature (cost units: a near-tie is ~0.05, a predicted collision ~1000), which
     spreads near-ties and tells the actor which actions are fatal."""
+    imitation_memoryless: bool = False
+    """Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a
+    function of the current state alone; False = the planner exactly as it drives."""
     expert_mix_start: float = 0.5
     """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
     falls linearly to 0 over the imitation phase."""
@@ -153,7 +156,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         unpack(run.restored, policy, optimizer, rng)
 
     obs, _ = envs.reset(seed=run.env_seed)
-    labeller = ExpertLabeller(envs, cfg.imitation_temperature) if cfg.imitation_steps > step else None
+    labeller = None
+    if cfg.imitation_steps > step:
+        labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     stats: dict[str, Any] = {}

@@ -25,7 +25,7 @@ import itertools
 import json
 import time
 import weakref
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +80,9 @@ class LocalPlannerConfig:
             continuations (pure pursuit alone is tried first).
         switch_cost: cost of changing the action from the previous decision (stability).
         steer_cost: cost per 30° of steering of the first action.
+        warm_start: add the previous decision's plan, shifted by one step, to the candidates.
+            With ``switch_cost`` 0 and no warm start a decision depends on the current state only
+            (no hysteresis), which is what an imitation label should be.
     """
 
     horizon_s: float = 2.67
@@ -107,6 +110,7 @@ class LocalPlannerConfig:
     escape_turns: tuple[tuple[int, float], ...] = ((3, 0.4), (4, 0.4), (3, 0.8), (4, 0.8))
     switch_cost: float = 0.05
     steer_cost: float = 0.02
+    warm_start: bool = True
 
     def cost_vector(self) -> np.ndarray:
         """The parameter vector of :func:`~visnav.algos.planning.rollout.evaluate_sequences`."""
@@ -148,6 +152,10 @@ class PlannerConfig:
 
     map: MapConfig = field(default_factory=MapConfig)
     local: LocalPlannerConfig = field(default_factory=LocalPlannerConfig)
+
+    def memoryless(self) -> PlannerConfig:
+        """The same planner without hysteresis (no switch cost, no warm-started plan)."""
+        return replace(self, local=replace(self.local, switch_cost=0.0, warm_start=False))
 
 
 class _MapCache:
@@ -383,7 +391,7 @@ class ClassicalPlanner:
         action_costs[:] = np.inf
         np.minimum.at(action_costs, first, total)
         self._plan = (sequences[best].copy(), segments[best].copy())
-        if first[best] != sequences[best, 0]:
+        if first[best] != sequences[best, 0] or not cfg.warm_start:
             self._plan = None  # a pursuit segment is re-planned from scratch
         return int(first[best])
 
