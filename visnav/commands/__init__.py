@@ -4,6 +4,45 @@ A module's parser sets ``func`` (called with the parsed args). User errors are r
 :class:`visnav.commands.CLIError` (or ``ConfigError``/``ValueError``) and printed as one line.
 """
 
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
 
 class CLIError(Exception):
     """A user error: printed as one line, exit code 2."""
+
+
+def add_policy_source(parser: argparse.ArgumentParser, checkpoint_help: str,
+                      planner: bool = False) -> argparse._MutuallyExclusiveGroup:
+    """The required ``--checkpoint PATH | --pretrained`` choice (and ``--planner`` when ``planner``).
+
+    Args:
+        parser: the verb's parser.
+        checkpoint_help: what ``--checkpoint`` accepts for this verb.
+        planner: also offer ``--planner`` (the privileged classical planner).
+    """
+    who = parser.add_mutually_exclusive_group(required=True)
+    who.add_argument("--checkpoint", help=checkpoint_help)
+    who.add_argument("--pretrained", action="store_true",
+                     help="the pretrained policy shipped with visnav (visnav/assets/pretrained, see its MODEL_CARD.md)")
+    if planner:
+        who.add_argument("--planner", action="store_true", help="the privileged classical planner")
+    return who
+
+
+def policy_source(args: argparse.Namespace) -> str:
+    """What :func:`add_policy_source`'s options name: the checkpoint path or ``"pretrained"``."""
+    return "pretrained" if args.pretrained else args.checkpoint
+
+
+def load_agent_arg(args: argparse.Namespace) -> Any:
+    """:func:`visnav.load_agent` of the ``--checkpoint`` / ``--pretrained`` choice; a bad file is a CLIError."""
+    from visnav.agents import load_agent
+    from visnav.algos.checkpoint import CheckpointError
+
+    try:
+        return load_agent(policy_source(args))
+    except CheckpointError as exc:
+        raise CLIError(str(exc)) from exc

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from visnav.commands import CLIError
+from visnav.commands import CLIError, add_policy_source, load_agent_arg
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -22,13 +22,7 @@ def _run(args: argparse.Namespace) -> None:
 
         factory, algo, env_kwargs = PlannerAgent, "planner", {"width": 32, "height": 32}
     else:
-        from visnav.agents import load_agent
-        from visnav.algos.checkpoint import CheckpointError
-
-        try:
-            agent = load_agent("pretrained" if args.pretrained else args.checkpoint)
-        except CheckpointError as exc:
-            raise CLIError(str(exc)) from exc
+        agent = load_agent_arg(args)
         algo = agent.meta.get("algo", "agent") if isinstance(agent.meta.get("algo"), str) else "agent"
         factory, env_kwargs = (lambda env: agent), agent.env_kwargs
     expert = None
@@ -60,11 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="evaluate a checkpoint or the planner on a suite",
                        description="Run a trained checkpoint (greedy) or the classical planner over the instances "
                                    "of a named suite and print the SPEC §6 metrics.")
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--checkpoint", help="checkpoint file or run folder of any visnav train algorithm")
-    who.add_argument("--pretrained", action="store_true",
-                     help="the pretrained policy shipped with visnav (visnav/assets/pretrained, see its MODEL_CARD.md)")
-    who.add_argument("--planner", action="store_true", help="evaluate the privileged classical planner")
+    add_policy_source(p, "checkpoint file or run folder of any visnav train algorithm", planner=True)
     p.add_argument("--suite", required=True, help="sim, extreme, robustness or urban")
     p.add_argument("--split", default="test", choices=["train", "test"], help="which split of the suite")
     p.add_argument("--episodes", type=int, default=None, help="evaluate only the first N instances")

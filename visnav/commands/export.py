@@ -7,18 +7,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from visnav.commands import CLIError
+from visnav.commands import CLIError, add_policy_source, load_agent_arg
 
 
 def _run(args: argparse.Namespace) -> None:
-    from visnav.agents import load_agent
-    from visnav.algos.checkpoint import CheckpointError
     from visnav.deploy.onnx_export import export_onnx
 
-    try:
-        agent = load_agent("pretrained" if args.pretrained else args.checkpoint)
-    except CheckpointError as exc:
-        raise CLIError(str(exc)) from exc
+    agent = load_agent_arg(args)
     out = Path(args.out)
     if out.suffix != ".onnx":
         raise CLIError(f"--out must name a .onnx file, got {out}")
@@ -30,9 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export", help="export a trained policy to ONNX",
                        description="Export the whole policy (preprocessed RGB-D + state → action logits, value) "
                                    "to ONNX for ONNX Runtime (see docs/models.md, 'Deployment').")
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--checkpoint", help="improved-reinforce / reinforce checkpoint file or run folder")
-    who.add_argument("--pretrained", action="store_true", help="the pretrained policy shipped with visnav")
+    add_policy_source(p, "improved-reinforce / reinforce checkpoint file or run folder")
     p.add_argument("--out", required=True, help="ONNX file to write")
     p.add_argument("--opset", type=int, default=18, help="ONNX opset version")
     p.set_defaults(func=_run)
