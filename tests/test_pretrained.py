@@ -57,3 +57,22 @@ def test_evaluate_pretrained_cli_prints_nsr():
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["episodes"] == 2 and 0.0 <= result["nsr"] <= 100.0
+
+
+@pytest.mark.slow
+def test_export_pretrained_cli_writes_values_in_reward_units(tmp_path):
+    # The recipe trains the critic on rewards × reward_scale; the exported value must match agent.value
+    # (env reward units), not the raw value head.
+    from visnav.deploy.ort_policy import OnnxPolicy
+
+    out = tmp_path / "pretrained.onnx"
+    proc = subprocess.run([sys.executable, "-m", "visnav.cli", "export", "--pretrained", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    agent = visnav.load_agent("pretrained")
+    assert agent.value_scale == pytest.approx(1.0 / agent.meta["config"]["reward_scale"])
+    env = gym.make("VisNav-Suite-v0", split="test", **agent.env_kwargs)
+    obs, _ = env.reset(seed=1)
+    logits, value = OnnxPolicy(out)({k: v.astype("float32") for k, v in obs.items()})
+    assert float(value[0]) == pytest.approx(agent.value(obs), rel=1e-3, abs=1e-3)
+    assert int(logits.argmax()) == agent.act(obs, deterministic=True)

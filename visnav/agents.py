@@ -52,10 +52,15 @@ class PolicyAgent:
 
         if self.meta.get("algo") == "reinforce":
             return float("nan")
-        cfg = self.meta.get("config") or {}
         with torch.no_grad():
             raw = float(self.policy(self._batch(obs))[1][0])
-        return raw / float(cfg.get("reward_scale", 1.0) or 1.0)
+        return raw * self.value_scale
+
+    @property
+    def value_scale(self) -> float:
+        """Factor from the value head to the env's reward units: ``1 / reward_scale`` of the run."""
+        cfg = self.meta.get("config") or {}
+        return 1.0 / float(cfg.get("reward_scale", 1.0) or 1.0)
 
 
 SB3_ALGOS = ("ppo", "sac", "ddpg", "dqn", "transformer-ppo")

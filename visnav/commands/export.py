@@ -1,6 +1,6 @@
 """``visnav export``: a trained policy as ONNX (inputs: the observation tensors as float32 —
 images in the scale the policy was trained on, 0–255 for raw-observation policies, which divide
-by 255 inside the graph; outputs: action logits and value)."""
+by 255 inside the graph; outputs: action logits and the value in the env's reward units)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ def _run(args: argparse.Namespace) -> None:
     out = Path(args.out)
     if out.suffix != ".onnx":
         raise CLIError(f"--out must name a .onnx file, got {out}")
-    path = export_onnx(agent.policy, out, opset=args.opset)
+    path = export_onnx(agent.policy, out, opset=args.opset, value_scale=getattr(agent, "value_scale", 1.0))
     print(f"wrote {path} ({path.stat().st_size / 1e6:.3f} MB)")
 
 

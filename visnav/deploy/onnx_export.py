@@ -23,6 +23,7 @@ def export_onnx(
     inputs: tuple[torch.Tensor, ...] | None = None,
     dynamic_batch: bool = True,
     opset: int = 18,
+    value_scale: float = 1.0,
 ) -> Path:
     """Exports ``policy`` to an ONNX file.
 
@@ -37,13 +38,15 @@ def export_onnx(
         inputs: example inputs in key order; random batch-1 tensors by default.
         dynamic_batch: make the batch dimension symbolic.
         opset: ONNX opset version.
+        value_scale: the ``value`` output is the value head times this (``PolicyAgent.value_scale``
+            gives the env's reward units for a run trained with a ``reward_scale``).
 
     Returns:
         The written path.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    module = PositionalPolicy(policy).eval()
+    module = PositionalPolicy(policy, value_scale).eval()
     inputs = inputs if inputs is not None else example_inputs(policy)
     names = list(policy.layout.keys)
     dynamic_shapes = None

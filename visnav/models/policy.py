@@ -116,15 +116,23 @@ class ActorCritic(nn.Module):
 
 
 class PositionalPolicy(nn.Module):
-    """Calls an :class:`ActorCritic` with positional tensors in layout-key order (for ONNX export)."""
+    """Calls an :class:`ActorCritic` with positional tensors in layout-key order (for ONNX export).
 
-    def __init__(self, policy: ActorCritic) -> None:
+    Args:
+        policy: the wrapped policy.
+        value_scale: the value output is multiplied by this (e.g. ``1 / reward_scale`` of the run, so an
+            exported value is in the env's reward units).
+    """
+
+    def __init__(self, policy: ActorCritic, value_scale: float = 1.0) -> None:
         super().__init__()
         self.policy = policy
         self.keys = policy.layout.keys
+        self.value_scale = float(value_scale)
 
     def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.policy(dict(zip(self.keys, tensors, strict=True)))
+        logits, value = self.policy(dict(zip(self.keys, tensors, strict=True)))
+        return logits, value * self.value_scale if self.value_scale != 1.0 else value
 
 
 def n_outputs_of(action_space: spaces.Space) -> int:
