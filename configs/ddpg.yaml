@@ -9,7 +9,7 @@ env_kwargs: {action_mode: continuous}
 total_steps: 1000000
 # Seeds torch, NumPy, Python's ``random`` and the training envs (env i gets ``seed + i``).
 seed: 0
-# Parallel envs.
+# Parallel envs (each SB3 step collects one transition per env).
 num_envs: 4
 # ``auto`` (the env's native batched vector env when it autoresets on the same step, else ``sync``), ``native``,
 # ``sync`` (in-process loop) or ``async`` (one subprocess per env, for heavy third-party envs).
@@ -48,13 +48,13 @@ batch_size: 64
 net_arch: [256, 128]
 # Replay transitions (paper: 10⁶; see the module docstring for the memory).
 buffer_size: 100000
-# Target-network Polyak coefficient (paper: 0.001).
-tau: 0.001
 # Env steps of random actions before learning.
 learning_starts: 1000
-# σ of the Gaussian exploration noise on the normalised actions.
-action_noise: 0.1
+# Target-network Polyak coefficient (paper: 0.001).
+tau: 0.001
 # Env steps (per env) between updates.
 train_freq: 4
 # Gradient steps per update.
 gradient_steps: 1
+# σ of the Gaussian exploration noise on the normalised actions.
+action_noise: 0.1

@@ -46,8 +46,6 @@ gamma: 0.99
 batch_size: 64
 # Hidden widths of the policy/value (or Q) heads on the shared features (the paper's 256 → 128).
 net_arch: [256, 128]
-# Fixed entropy temperature α (paper: 0.15); ``auto`` is SB3's learned temperature.
-ent_coef: 0.15
 # Replay transitions (3.3 GB at 64×64; the paper's 10⁶ would take 33 GB).
 buffer_size: 100000
 # Env steps of random actions before learning.
@@ -58,3 +56,5 @@ tau: 0.005
 train_freq: 4
 # Gradient steps per update.
 gradient_steps: 1
+# Fixed entropy temperature α (paper: 0.15); ``auto`` is SB3's learned temperature.
+ent_coef: 0.15

@@ -16,34 +16,21 @@ from stable_baselines3 import DDPG
 from stable_baselines3.common.noise import NormalActionNoise
 
 from visnav.algos.run import Run
-from visnav.algos.sac import continuous_env_kwargs
-from visnav.algos.sb3_base import SB3Config, train_sb3
+from visnav.algos.sb3_base import ContinuousOffPolicyConfig, train_sb3
 
 
 @dataclass
-class Config(SB3Config):
+class Config(ContinuousOffPolicyConfig):
     """``ddpg`` options."""
 
-    num_envs: int = 4
-    """Parallel envs."""
     learning_rate: float = 1e-4
     """Adam learning rate (actor and critic)."""
     buffer_size: int = 100_000
     """Replay transitions (paper: 10⁶; see the module docstring for the memory)."""
     tau: float = 0.001
     """Target-network Polyak coefficient (paper: 0.001)."""
-    learning_starts: int = 1_000
-    """Env steps of random actions before learning."""
     action_noise: float = 0.1
     """σ of the Gaussian exploration noise on the normalised actions."""
-    train_freq: int = 4
-    """Env steps (per env) between updates."""
-    gradient_steps: int = 1
-    """Gradient steps per update."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self.env_kwargs = continuous_env_kwargs(self.env_id, self.env_kwargs)
 
 
 def train(cfg: Config, run: Run) -> dict[str, Any]:
@@ -54,7 +41,5 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     dim = int(np.prod(probe.single_action_space.shape or (1,)))
     probe.close()
     noise = NormalActionNoise(mean=np.zeros(dim), sigma=np.full(dim, cfg.action_noise))
-    kwargs = {"buffer_size": cfg.buffer_size, "tau": cfg.tau, "learning_starts": cfg.learning_starts,
-              "batch_size": cfg.batch_size, "action_noise": noise, "train_freq": cfg.train_freq,
-              "gradient_steps": cfg.gradient_steps}
-    return train_sb3(cfg, run, DDPG, kwargs, replay_buffer_size=cfg.buffer_size)
+    return train_sb3(cfg, run, DDPG, {"action_noise": noise, **cfg.off_policy_kwargs()},
+                     replay_buffer_size=cfg.buffer_size)

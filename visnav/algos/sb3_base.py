@@ -50,6 +50,42 @@ class SB3Config(CommonConfig):
     """Hidden widths of the policy/value (or Q) heads on the shared features (the paper's 256 → 128)."""
 
 
+def continuous_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """visnav envs default to the continuous action mode for the continuous-control baselines."""
+    if env_id.split(":")[-1].startswith("VisNav-") and "action_mode" not in env_kwargs:
+        return {**env_kwargs, "action_mode": "continuous"}
+    return env_kwargs
+
+
+@dataclass
+class ContinuousOffPolicyConfig(SB3Config):
+    """Options shared by the continuous-control off-policy baselines (``sac``, ``ddpg``); visnav envs switch
+    to the continuous action mode unless ``env_kwargs`` names one."""
+
+    num_envs: int = 4
+    """Parallel envs (each SB3 step collects one transition per env)."""
+    buffer_size: int = 100_000
+    """Replay transitions (3.3 GB at 64×64: obs and next obs are stored as uint8)."""
+    learning_starts: int = 1_000
+    """Env steps of random actions before learning."""
+    tau: float = 0.005
+    """Target-network Polyak coefficient."""
+    train_freq: int = 4
+    """Env steps (per env) between updates."""
+    gradient_steps: int = 1
+    """Gradient steps per update."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.env_kwargs = continuous_env_kwargs(self.env_id, self.env_kwargs)
+
+    def off_policy_kwargs(self) -> dict[str, Any]:
+        """The SB3 constructor arguments these fields set."""
+        return {"buffer_size": self.buffer_size, "learning_starts": self.learning_starts,
+                "batch_size": self.batch_size, "tau": self.tau, "train_freq": self.train_freq,
+                "gradient_steps": self.gradient_steps}
+
+
 class SB3VecEnv(VecEnv):
     """A Gymnasium same-step-autoreset ``VectorEnv`` as an SB3 ``VecEnv``."""
 
