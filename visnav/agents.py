@@ -24,6 +24,7 @@ class PolicyAgent:
         self.policy = policy
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k in POLICY_ENV_KEYS}
         self.meta = meta
+        self._last: tuple[Any, float] | None = None  # (observation object, raw value) of the last act()
 
     def reset(self) -> None:
         """The policy has no memory between steps."""
@@ -37,7 +38,12 @@ class PolicyAgent:
         import torch
 
         with torch.no_grad():
-            return int(self.policy.act(self._batch(obs), deterministic=deterministic)[0])
+            logits, value = self.policy(self._batch(obs))
+        # one forward pass gives both heads: value() of the same observation object reuses it
+        self._last = (obs, float(value[0]))
+        if deterministic:
+            return int(logits.argmax(dim=-1)[0])
+        return int(torch.distributions.Categorical(logits=logits).sample()[0])
 
     def value(self, obs: dict[str, np.ndarray]) -> float:
         """The critic's V(s) in the env's reward units, or NaN for a policy without a critic.
@@ -47,13 +53,17 @@ class PolicyAgent:
         of the env's own rewards (the value metrics of :mod:`visnav.eval.metrics`). ``reinforce`` has
         no critic: it only trains the actor head against a state-independent moving average of the
         returns, so its value head keeps its initial weights and means nothing; it reports NaN.
+        After ``act(obs)`` the value of that same observation object costs no second forward pass.
         """
         import torch
 
         if self.meta.get("algo") == "reinforce":
             return float("nan")
-        with torch.no_grad():
-            raw = float(self.policy(self._batch(obs))[1][0])
+        if self._last is not None and self._last[0] is obs:
+            raw = self._last[1]
+        else:
+            with torch.no_grad():
+                raw = float(self.policy(self._batch(obs))[1][0])
         return raw * self.value_scale
 
     @property

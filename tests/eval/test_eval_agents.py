@@ -62,3 +62,22 @@ def test_runner_records_values_in_reward_units_and_the_training_seed(agents):
                     **kwargs)
     assert np.all(np.isnan(none[0].value))
     assert math.isnan(aggregate_metrics(none)["value_rmse"])
+
+
+def test_value_after_act_reuses_the_forward_pass_of_that_observation_only(agents, obs):
+    agent = agents["scaled"]
+    env = gym.make(HANDMADE_ENV, **agent.env_kwargs)
+    other, _ = env.reset(seed=7)
+    env.close()
+    assert critic_head(agent, other) != pytest.approx(critic_head(agent, obs))
+    agent.act(obs)
+    calls = []
+    hook = agent.policy.register_forward_hook(lambda *a: calls.append(1))
+    try:
+        assert agent.value(obs) == pytest.approx(critic_head(agent, obs) / SCALE, rel=1e-6)
+        assert calls == [1]  # only critic_head's own pass: value() reused act()'s
+        # another observation object is evaluated afresh, never answered from the cache
+        assert agent.value(other) == pytest.approx(critic_head(agent, other) / SCALE, rel=1e-6)
+        assert len(calls) == 3
+    finally:
+        hook.remove()

@@ -209,11 +209,11 @@ def run_episode(env: VisNavEnv, agent: Agent, expert: Agent | None, algo: str, s
     steps = 0
     while True:
         corridor = moving_obstacle_in_corridor(env, sensor_range)
-        value = float(agent.value(obs)) if has_value else math.nan
         label = int(expert.act(obs, deterministic=True)) if expert is not None else -1
         t0 = time.perf_counter()
         command = agent.act(obs, deterministic=True)
         latency = time.perf_counter() - t0
+        value = float(agent.value(obs)) if has_value else math.nan  # after act: agents may reuse its forward pass
         planning = float(getattr(agent, "planning_time_s", math.nan))
         action = recorded_action(agent, command)
         obs, reward, term, trunc, info = env.step(command)
