@@ -7,19 +7,21 @@ env_id: VisNav-Suite-v0
 # 64x64 RGB-D + state, plus the route look-ahead points (visnav.envs.route)
 env_kwargs: {split: train, observation_keys: [rgb, depth, state, route]}
 encoder: paper_cnn
-total_steps: 300000
+total_steps: 500000
 num_envs: 16
 seed: 1
 learning_rate: 5.0e-4
 anneal_lr: true
 reward_scale: 0.01
-imitation_steps: 270000
+imitation_steps: 450000
+# soft targets: softmax of minus the planner's per-action costs at temperature 0.15 (cost units)
+imitation_temperature: 0.15
 expert_mix_start: 0.5
 imitation_updates: 4
 imitation_batch_size: 128
 imitation_buffer: 100000
 finetune_imitation_coef: 1.0
 # greedy evaluation on all 200 test-split scenarios (eval/success_rate = NSR / 100, eval/train_wall_s)
-eval_every: 60000
+eval_every: 100000
 eval_episodes: 200
 checkpoint_every: 20000

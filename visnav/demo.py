@@ -194,7 +194,7 @@ def _write_report(out: Path, results: dict[str, dict[str, float]], run: Path, cu
         "## A short training",
         "",
         f"improved-reinforce with the pretrained recipe for {series['eval/success_rate'][-1][0]:,} steps "
-        f"({reached}); the full recipe trains for 300,000 steps.",
+        f"({reached}); the full recipe trains for {int(load_yaml(RECIPE)['total_steps']):,} steps.",
         "",
         f"![learning curve]({curve.name})",
         "",
