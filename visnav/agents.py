@@ -35,15 +35,10 @@ class PolicyAgent:
         return obs_tensor({k: np.asarray(v)[None] for k, v in obs.items()})
 
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int:
-        import torch
-
-        with torch.no_grad():
-            logits, value = self.policy(self._batch(obs))
+        action, value = self.policy.act_and_value(self._batch(obs), deterministic=deterministic)
         # one forward pass gives both heads: value() of the same observation object reuses it
         self._last = (obs, float(value[0]))
-        if deterministic:
-            return int(logits.argmax(dim=-1)[0])
-        return int(torch.distributions.Categorical(logits=logits).sample()[0])
+        return int(action[0])
 
     def value(self, obs: dict[str, np.ndarray]) -> float:
         """The critic's V(s) in the env's reward units, or NaN for a policy without a critic.

@@ -488,6 +488,9 @@ class BatchExpert:
         config: planner parameters shared by the per-instance planners.
     """
 
+    n_actions = N_ACTIONS
+    """Width of :meth:`action_costs` (the discrete actions)."""
+
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config
         self._planners: list[ClassicalPlanner] = []
@@ -503,8 +506,6 @@ class BatchExpert:
             if mask is None or mask[i]:
                 out[i] = self._planners[i].act(sim, i)
         return out
-
-    n_actions = N_ACTIONS
 
     def action_costs(self) -> np.ndarray:
         """(N, 6) every instance's :attr:`ClassicalPlanner.last_action_costs` of its last decision."""

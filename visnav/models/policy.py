@@ -109,10 +109,16 @@ class ActorCritic(nn.Module):
     @torch.no_grad()
     def act(self, obs: Mapping[str, torch.Tensor] | torch.Tensor, deterministic: bool = True) -> torch.Tensor:
         """Greedy (or sampled) actions (B,) for a batched observation."""
-        logits, _ = self(obs)
+        return self.act_and_value(obs, deterministic)[0]
+
+    @torch.no_grad()
+    def act_and_value(self, obs: Mapping[str, torch.Tensor] | torch.Tensor,
+                      deterministic: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+        """Greedy (or sampled) actions (B,) and the values V(s) (B,) of one forward pass."""
+        logits, value = self(obs)
         if deterministic:
-            return logits.argmax(dim=-1)
-        return torch.distributions.Categorical(logits=logits).sample()
+            return logits.argmax(dim=-1), value
+        return torch.distributions.Categorical(logits=logits).sample(), value
 
 
 class PositionalPolicy(nn.Module):
