@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 # env options a trained policy depends on (its input); the rest may change at evaluation
-POLICY_ENV_KEYS = ("width", "height", "hfov_deg", "k1", "k2", "observation_keys", "action_mode", "camera")
+POLICY_ENV_KEYS = ("width", "height", "hfov_deg", "k1", "k2", "observation_keys", "past_depth_lag", "action_mode",
+                   "camera")
 
 
 class PolicyAgent:

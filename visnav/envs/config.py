@@ -16,8 +16,9 @@ from visnav.sim.robot import RobotConfig
 from visnav.sim.scenarios import LAYOUT_KINDS
 
 OBSERVATION_KEYS = ("rgb", "depth", "state")
-#: keys an observation may also hold when asked for (``route``: see :mod:`visnav.envs.route`)
-OPTIONAL_OBSERVATION_KEYS = ("route",)
+#: keys an observation may also hold when asked for (see :mod:`visnav.envs.route` and
+#: :mod:`visnav.envs.past_depth`)
+OPTIONAL_OBSERVATION_KEYS = ("route", "past_depth")
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,9 @@ class EnvConfig:
         robot: robot model.
         reward: reward terms.
         action: action part (``discrete | continuous | interpolation``).
-        observation_keys: which of ``rgb, depth, state`` (and the optional ``route``) the observation holds.
+        observation_keys: which of ``rgb, depth, state`` (and the optional ``route``, ``past_depth``) the
+            observation holds.
+        past_depth_lag: decisions between ``past_depth`` and ``depth`` (only with that key).
         weather: preset name (``sunny | rain | fog``) or explicit CARLA-style parameters.
         lighting: preset name (``day | night | tunnel``) or explicit parameters.
         noise: sensor noise (all off by default).
@@ -69,6 +72,7 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     action: ActionConfig = field(default_factory=ActionConfig)
     observation_keys: tuple[str, ...] = OBSERVATION_KEYS
+    past_depth_lag: int = 3
     weather: str | WeatherParameters = "sunny"
     lighting: str | LightingParameters = "day"
     noise: NoiseConfig = field(default_factory=NoiseConfig)
@@ -85,6 +89,8 @@ class EnvConfig:
                 raise ConfigError(f"observation_keys: unknown key {key!r} (known: {', '.join(known)})")
         if not self.observation_keys:
             raise ConfigError("observation_keys: at least one key is needed")
+        if self.past_depth_lag < 1:
+            raise ConfigError(f"past_depth_lag: {self.past_depth_lag} must be at least 1")
         if isinstance(self.weather, str) and self.weather not in WEATHER_PRESETS:
             raise ConfigError(f"weather: {self.weather!r} is not one of {sorted(WEATHER_PRESETS)}")
         if isinstance(self.lighting, str) and self.lighting not in LIGHTING_PRESETS:

@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
+from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import ROUTE_DIM, route_points
 from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource
 from visnav.sim import kernels as K
@@ -32,6 +33,7 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
         "depth": spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
         "state": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(8,), dtype=np.float32),
         "route": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(ROUTE_DIM,), dtype=np.float32),
+        PAST_DEPTH_KEY: spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
     }
     return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
 
@@ -122,6 +124,8 @@ class VisNavEnv(gym.Env):
         self.observation_space = observation_space(self.cfg)
         self._source = source if source is not None else make_source(self.cfg)
         self._keys = self.cfg.observation_keys
+        self._past_depth = (PastDepth(1, self.cfg.past_depth_lag, (1, self.cfg.camera.height, self.cfg.camera.width))
+                            if PAST_DEPTH_KEY in self._keys else None)
         self.instance: Instance | None = None
         self._trail: list[tuple[float, float]] = []
         self._last_rgb: np.ndarray | None = None
@@ -136,7 +140,7 @@ class VisNavEnv(gym.Env):
         self._trail = [(float(self.sim.robot[0, K.R_X]), float(self.sim.robot[0, K.R_Y]))]
         info = step_info(self.sim.quant[0], self.sim.terms[0], self.sim.robot[0])
         info["scenario"] = self.scenario_info()
-        return self._observation(), info
+        return self._observation(start=True), info
 
     def step(self, action):
         if self.instance is None:
@@ -150,13 +154,17 @@ class VisNavEnv(gym.Env):
             self._trail.append(info["pose"][:2])
         return self._observation(), reward, terminated, truncated, info
 
-    def _observation(self) -> dict[str, np.ndarray]:
+    def _observation(self, start: bool = False) -> dict[str, np.ndarray]:
         rgb, depth = sensor_frames(self.sim.rgb[0], self.sim.depth[0], self.instance.weather, self.cfg,
                                    self.np_random, sheltered=self.sim.under_roof(0))
         self._last_rgb = rgb
         obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[0].copy()}
         if "route" in self._keys:
             obs["route"] = route_points(self.sim, np.zeros(1, dtype=np.int64))[0]
+        if self._past_depth is not None:
+            batch = depth[None]
+            past = self._past_depth.start(np.zeros(1, dtype=np.int64), batch) if start else self._past_depth.push(batch)
+            obs[PAST_DEPTH_KEY] = past[0]
         return {k: obs[k] for k in self._keys}
 
     def scenario_info(self) -> dict[str, Any]:

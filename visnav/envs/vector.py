@@ -20,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.nav_env import make_source, observation_space, step_info
+from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import route_points
 from visnav.sim import kernels as K
 from visnav.sim.noise import apply_noise
@@ -67,6 +68,9 @@ class VisNavVectorEnv(VectorEnv):
         self._rngs = [np.random.default_rng(i) for i in range(num_envs)]
         self._noise_rng = np.random.default_rng(0)
         self._keys = self.cfg.observation_keys
+        shape = (1, self.cfg.camera.height, self.cfg.camera.width)
+        self._past_depth = (PastDepth(num_envs, self.cfg.past_depth_lag, shape)
+                            if PAST_DEPTH_KEY in self._keys else None)
         self.instances: list = [None] * num_envs
         self.episode_returns = np.zeros(num_envs)
         self.episode_lengths = np.zeros(num_envs, dtype=np.int64)
@@ -105,7 +109,7 @@ class VisNavVectorEnv(VectorEnv):
             self._noise_rng = seeding.np_random(seeds[0] + 7919)[0]
         for i in range(self.num_envs):
             self._start_episode(i, None if indices is None else indices[i])
-        return self._observation(), {}
+        return self._observation(np.arange(self.num_envs), start=True), {}
 
     def step(self, actions):
         wheels = self._actions.wheels(np.asarray(actions))
@@ -130,7 +134,7 @@ class VisNavVectorEnv(VectorEnv):
                 fi["episode"] = {"r": float(self.episode_returns[i]), "l": int(self.episode_lengths[i])}
                 final_info[i] = fi
                 self._start_episode(i)
-            fresh = self._observation(np.flatnonzero(done))
+            fresh = self._observation(np.flatnonzero(done), start=True)
             for k in obs:
                 obs[k][done] = fresh[k]
             info["final_obs"] = final_obs
@@ -139,7 +143,9 @@ class VisNavVectorEnv(VectorEnv):
             info["_final_info"] = done.copy()
         return obs, rewards.astype(np.float64), terminated, truncated, info
 
-    def _observation(self, idx: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def _observation(self, idx: np.ndarray | None = None, start: bool = False) -> dict[str, np.ndarray]:
+        """Observations of instances ``idx`` (all by default); ``start``: their episodes just began
+        (otherwise every instance has stepped and ``idx`` must be ``None``)."""
         sel = np.arange(self.num_envs) if idx is None else idx
         rgb = self.sim.rgb[sel]  # fancy indexing: already a copy
         depth = self.sim.depth[sel]
@@ -153,6 +159,8 @@ class VisNavVectorEnv(VectorEnv):
         obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[sel].copy()}
         if "route" in self._keys:
             obs["route"] = route_points(self.sim, sel)
+        if self._past_depth is not None:
+            obs[PAST_DEPTH_KEY] = self._past_depth.start(sel, depth) if start else self._past_depth.push(depth)
         return {k: obs[k] for k in self._keys}
 
     def render(self) -> np.ndarray | None:
