@@ -87,6 +87,11 @@ imitation_memoryless: false
 # DAgger β at the start: probability that the planner's action is executed instead of the policy's; falls
 # linearly to 0 over the imitation phase.
 expert_mix_start: 0.5
+# During the warm start, where the planner's cost of the action about to be executed exceeds the cheapest
+# action's by more than this (cost units: a trap ~300, a predicted collision ~1000), the planner's action is
+# executed instead — an expert intervention as in HG-DAgger (Kelly et al. 2019), which keeps the learner's
+# episodes out of collisions and traps while it drives; 0 = off (β-mixing only).
+takeover_margin: 0.0
 # Labelled states kept for replay during the imitation phase (uint8 images: ~16 KiB each at 64×64).
 imitation_buffer: 100000
 # States per replayed imitation minibatch.

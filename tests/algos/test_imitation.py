@@ -8,7 +8,7 @@ import torch
 
 from tests.algos.conftest import FAST_ENV, metric
 from visnav.algos.envs import make_vector_env
-from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, imitation_loss, soft_targets
+from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, imitation_loss, soft_targets, takeover_mask
 from visnav.algos.planner import ClassicalPlanner
 from visnav.config import ConfigError
 from visnav.train import train
@@ -97,6 +97,27 @@ def test_labeller_needs_the_native_vector_env():
     envs = make_vector_env("CartPole-v1", 2)
     with pytest.raises(ConfigError, match="native"):
         ExpertLabeller(envs)
+
+
+def test_takeover_only_where_the_chosen_action_costs_more_than_the_margin():
+    costs = np.array([[0.0, 0.1, 350.0, 1000.0, 5.0, 0.2], [2.0, 2.0, 2.0, 2.0, 2.0, 2.0]])
+    np.testing.assert_array_equal(takeover_mask(costs, np.array([2, 3]), 200.0), [True, False])
+    np.testing.assert_array_equal(takeover_mask(costs, np.array([4, 0]), 200.0), [False, False])
+    np.testing.assert_array_equal(takeover_mask(costs, np.array([3, 0]), 0.0), [False, False])  # 0 = off
+
+
+def test_takeover_lets_the_planner_drive_an_untrained_actor(tmp_path):
+    # β = 0: only interventions put the planner's action on the road; with a margin below every cost gap
+    # the planner overrides each choice that is not its cheapest, so the episodes succeed like its own.
+    out = tmp_path / "run"
+    train("improved-reinforce", out, env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=2_400,
+          num_envs=8, reward_scale=0.01, imitation_steps=2_400, expert_mix_start=0.0, imitation_temperature=0.15,
+          takeover_margin=1e-6, imitation_updates=0, eval_every=0, seed=3, progress=False, checkpoint_every=0,
+          log_every=80)
+    rates = [v for _, v in metric(out, "charts/takeover_rate")]
+    assert rates[0] > 0.4  # an untrained actor rarely picks the planner's cheapest action
+    success = [v for _, v in metric(out, "charts/success_rate")]
+    assert success and success[-1] >= 0.8
 
 
 def test_improved_reinforce_config_rejects_bad_mix():

@@ -56,13 +56,24 @@ class ExpertLabeller:
         self.temperature = temperature
 
     def __call__(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(actions, targets)``: (N,) int64 planner actions and (N, 6) float32 target distributions."""
+        """``(actions, targets)``: (N,) int64 planner actions and (N, 6) float32 target distributions.
+        The planner's (N, 6) per-action costs of the same decision are kept in :attr:`costs`."""
         actions = self.expert.actions(self.sim)
+        self.costs = self.expert.action_costs()
         if self.temperature == 0:
             targets = np.zeros((len(actions), self.expert.n_actions), dtype=np.float32)
             targets[np.arange(len(actions)), actions] = 1.0
             return actions, targets
-        return actions, soft_targets(self.expert.action_costs(), self.temperature)
+        return actions, soft_targets(self.costs, self.temperature)
+
+
+def takeover_mask(costs: np.ndarray, actions: np.ndarray, margin: float) -> np.ndarray:
+    """(N,) bool: where the planner's cost of the chosen ``actions`` exceeds the cheapest action's by more
+    than ``margin`` (the planner then intervenes; ``margin`` ≤ 0 = never)."""
+    if margin <= 0:
+        return np.zeros(len(actions), dtype=bool)
+    chosen = costs[np.arange(len(actions)), actions]
+    return chosen - costs.min(axis=1) > margin
 
 
 def soft_targets(costs: np.ndarray, temperature: float) -> np.ndarray:

@@ -35,7 +35,7 @@ import torch
 
 from visnav.algos.config import CommonConfig
 from visnav.algos.envs import final_observations, finished_episodes, make_vector_env
-from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, imitation_loss
+from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, imitation_loss, takeover_mask
 from visnav.algos.run import Run
 from visnav.algos.torch_base import adam, greedy, linear, make_policy, obs_tensor, pack, unpack
 from visnav.config import ConfigError
@@ -94,6 +94,11 @@ class Config(CommonConfig):
     expert_mix_start: float = 0.5
     """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
     falls linearly to 0 over the imitation phase."""
+    takeover_margin: float = 0.0
+    """During the warm start, where the planner's cost of the action about to be executed exceeds the cheapest
+    action's by more than this (cost units: a trap ~300, a predicted collision ~1000), the planner's action is
+    executed instead — an expert intervention as in HG-DAgger (Kelly et al. 2019), which keeps the learner's
+    episodes out of collisions and traps while it drives; 0 = off (β-mixing only)."""
     imitation_buffer: int = 100_000
     """Labelled states kept for replay during the imitation phase (uint8 images: ~16 KiB each at 64×64)."""
     imitation_batch_size: int = 256
@@ -119,6 +124,8 @@ class Config(CommonConfig):
             raise ConfigError("finetune_imitation_coef: must not be negative")
         if self.imitation_temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
+        if self.takeover_margin < 0:
+            raise ConfigError("takeover_margin: must not be negative (0 = off)")
         if self.imitation_steps < 0 or self.imitation_updates < 0 or self.imitation_batch_size < 1:
             raise ConfigError("imitation_steps/imitation_updates: must not be negative; imitation_batch_size ≥ 1")
 
@@ -171,6 +178,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         imitating = labeller is not None and step < cfg.imitation_steps
         beta = linear(cfg.expert_mix_start, 0.0, 1.0, step / cfg.imitation_steps) if imitating else 0.0
         logps, values, entropies, rewards, dones, all_logits, labels, targets = [], [], [], [], [], [], [], []
+        takeovers = 0
         for _ in range(cfg.n_steps):
             logits, value = policy(obs_tensor(obs))
             dist = torch.distributions.Categorical(logits=logits)
@@ -182,8 +190,11 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 label, target = labeller()
                 if buffer is not None:
                     buffer.add(obs, target)
+                mixed = rng.random(cfg.num_envs) < beta
+                takeover = takeover_mask(labeller.costs, action.numpy(), cfg.takeover_margin) & ~mixed
+                takeovers += int(takeover.sum())
                 label = torch.from_numpy(label)
-                action = torch.where(torch.from_numpy(rng.random(cfg.num_envs) < beta), label, action)
+                action = torch.where(torch.from_numpy(mixed | takeover), label, action)
                 all_logits.append(logits)
                 labels.append(label)
                 targets.append(torch.from_numpy(target))
@@ -247,7 +258,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         if imitating:
             agree = (torch.cat(all_logits).argmax(1) == torch.cat(labels)).float().mean()
             stats.update({"losses/imitation_loss": bc_loss, "charts/expert_agreement": agree,
-                          "charts/expert_mix": beta})
+                          "charts/expert_mix": beta, "charts/takeover_rate": takeovers / (cfg.n_steps * cfg.num_envs)})
         elif buffer is not None and cfg.finetune_imitation_coef > 0:
             stats["losses/imitation_loss"] = bc_loss
         if run.log_due(step):

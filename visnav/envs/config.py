@@ -58,6 +58,8 @@ class EnvConfig:
         observation_keys: which of ``rgb, depth, state`` (and the optional ``route``, ``past_depth``) the
             observation holds.
         past_depth_lag: decisions between ``past_depth`` and ``depth`` (only with that key).
+        stuck_timeout_s: end an episode (a time-out, ``info["stuck"]``) once the robot has stood still
+            this many seconds (:mod:`visnav.envs.stuck`); ``None`` = only the time limit.
         weather: preset name (``sunny | rain | fog``) or explicit CARLA-style parameters.
         lighting: preset name (``day | night | tunnel``) or explicit parameters.
         noise: sensor noise (all off by default).
@@ -73,6 +75,7 @@ class EnvConfig:
     action: ActionConfig = field(default_factory=ActionConfig)
     observation_keys: tuple[str, ...] = OBSERVATION_KEYS
     past_depth_lag: int = 3
+    stuck_timeout_s: float | None = None
     weather: str | WeatherParameters = "sunny"
     lighting: str | LightingParameters = "day"
     noise: NoiseConfig = field(default_factory=NoiseConfig)
@@ -91,6 +94,8 @@ class EnvConfig:
             raise ConfigError("observation_keys: at least one key is needed")
         if self.past_depth_lag < 1:
             raise ConfigError(f"past_depth_lag: {self.past_depth_lag} must be at least 1")
+        if self.stuck_timeout_s is not None and self.stuck_timeout_s <= 0:
+            raise ConfigError(f"stuck_timeout_s: {self.stuck_timeout_s} must be positive (or null = off)")
         if isinstance(self.weather, str) and self.weather not in WEATHER_PRESETS:
             raise ConfigError(f"weather: {self.weather!r} is not one of {sorted(WEATHER_PRESETS)}")
         if isinstance(self.lighting, str) and self.lighting not in LIGHTING_PRESETS:

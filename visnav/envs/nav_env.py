@@ -13,6 +13,7 @@ from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import ROUTE_DIM, route_points
 from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource
+from visnav.envs.stuck import StuckMonitor
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.conditions import WeatherParameters
@@ -126,6 +127,8 @@ class VisNavEnv(gym.Env):
         self._keys = self.cfg.observation_keys
         self._past_depth = (PastDepth(1, self.cfg.past_depth_lag, (1, self.cfg.camera.height, self.cfg.camera.width))
                             if PAST_DEPTH_KEY in self._keys else None)
+        self._stuck = (StuckMonitor(1, self.cfg.stuck_timeout_s, self.cfg.robot.decision_hz)
+                       if self.cfg.stuck_timeout_s is not None else None)
         self.instance: Instance | None = None
         self._trail: list[tuple[float, float]] = []
         self._last_rgb: np.ndarray | None = None
@@ -137,6 +140,8 @@ class VisNavEnv(gym.Env):
         self.sim.load_world(0, self.instance.world)
         self.sim.reset_instance(0)
         self._actions.reset(0)
+        if self._stuck is not None:
+            self._stuck.start(np.zeros(1, dtype=np.int64))
         self._trail = [(float(self.sim.robot[0, K.R_X]), float(self.sim.robot[0, K.R_Y]))]
         info = step_info(self.sim.quant[0], self.sim.terms[0], self.sim.robot[0])
         info["scenario"] = self.scenario_info()
@@ -149,6 +154,9 @@ class VisNavEnv(gym.Env):
         info = step_info(self.sim.quant[0], self.sim.terms[0], self.sim.robot[0])
         reward = sum(info["reward_terms"].values())
         terminated = info["success"] or info["collision"] or info["battery_out"]
+        if self._stuck is not None:
+            info["stuck"] = bool(self._stuck.update(np.array([info["speed"]]))[0]) and not terminated
+            info["timeout"] = info["timeout"] or info["stuck"]
         truncated = info["timeout"]
         if self.render_mode is not None:
             self._trail.append(info["pose"][:2])

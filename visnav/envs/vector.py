@@ -22,6 +22,7 @@ from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.nav_env import make_source, observation_space, step_info
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import route_points
+from visnav.envs.stuck import StuckMonitor
 from visnav.sim import kernels as K
 from visnav.sim.noise import apply_noise
 from visnav.sim.simulator import BatchSimulator
@@ -71,6 +72,8 @@ class VisNavVectorEnv(VectorEnv):
         shape = (1, self.cfg.camera.height, self.cfg.camera.width)
         self._past_depth = (PastDepth(num_envs, self.cfg.past_depth_lag, shape)
                             if PAST_DEPTH_KEY in self._keys else None)
+        self._stuck = (StuckMonitor(num_envs, self.cfg.stuck_timeout_s, self.cfg.robot.decision_hz)
+                       if self.cfg.stuck_timeout_s is not None else None)
         self.instances: list = [None] * num_envs
         self.episode_returns = np.zeros(num_envs)
         self.episode_lengths = np.zeros(num_envs, dtype=np.int64)
@@ -82,6 +85,8 @@ class VisNavVectorEnv(VectorEnv):
         self.sim.load_world(i, inst.world)
         self.sim.reset_instance(i)
         self._actions.reset(i)
+        if self._stuck is not None:
+            self._stuck.start(np.array([i]))
         self.episode_returns[i] = 0.0
         self.episode_lengths[i] = 0
 
@@ -118,11 +123,17 @@ class VisNavVectorEnv(VectorEnv):
         rewards = self.sim.terms.sum(axis=1)
         terminated = (q[:, K.Q_SUCCESS] + q[:, K.Q_COLLISION] + q[:, K.Q_BATTERY_OUT]) > 0
         truncated = q[:, K.Q_TIMEOUT] > 0
+        stuck = None
+        if self._stuck is not None:
+            stuck = self._stuck.update(q[:, K.Q_SPEED]) & ~terminated
+            truncated = truncated | stuck
         self.episode_returns += rewards
         self.episode_lengths += 1
         info: dict[str, Any] = {name: q[:, col].copy() for name, col in _VECTOR_INFO.items()}
         info["success"] = q[:, K.Q_SUCCESS] > 0
         info["collision"] = q[:, K.Q_COLLISION] > 0
+        if stuck is not None:
+            info["stuck"] = stuck
         done = terminated | truncated
         obs = self._observation()
         if done.any():
@@ -132,6 +143,9 @@ class VisNavVectorEnv(VectorEnv):
                 final_obs[i] = {k: v[i].copy() for k, v in obs.items()}
                 fi = step_info(q[i], self.sim.terms[i], self.sim.robot[i])
                 fi["episode"] = {"r": float(self.episode_returns[i]), "l": int(self.episode_lengths[i])}
+                if stuck is not None:
+                    fi["stuck"] = bool(stuck[i])
+                    fi["timeout"] = fi["timeout"] or fi["stuck"]
                 final_info[i] = fi
                 self._start_episode(i)
             fresh = self._observation(np.flatnonzero(done), start=True)
