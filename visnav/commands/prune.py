@@ -14,11 +14,11 @@ def _run(args: argparse.Namespace) -> None:
 
     if not 0.0 < args.ratio < 1.0:
         raise CLIError(f"--ratio must be in (0, 1), got {args.ratio}")
-    if args.frames < 1 or args.steps < 1:
-        raise CLIError("--frames and --steps must be at least 1")
+    if args.frames < 1 or args.steps < 1 or args.rounds < 1:
+        raise CLIError("--frames, --steps and --rounds must be at least 1")
     try:
         summary = compress_checkpoint(args.checkpoint, args.out, ratio=args.ratio, frames=args.frames,
-                                      steps=args.steps, seed=args.seed)
+                                      steps=args.steps, seed=args.seed, rounds=args.rounds)
     except CheckpointError as exc:
         raise CLIError(str(exc)) from exc
     if args.json:
@@ -33,13 +33,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("prune", help="prune a trained policy and distil it (a small checkpoint)",
                        description="Remove a fraction of the channels of every prunable layer group (Torch-Pruning, "
                                    "with the spatial-attention pass-through), then fine-tune the pruned policy to "
-                                   "match the original's actions and values on states the original visits. Writes "
+                                   "match the original's actions and values on states the original visits (and, with "
+                                   "--rounds > 1, on states the pruned policy itself visits). Writes "
                                    "a checkpoint that visnav evaluate / export / load_agent read like any other.")
     p.add_argument("--checkpoint", required=True, help="improved-reinforce / reinforce checkpoint file or run folder")
     p.add_argument("--out", required=True, help="folder for the pruned checkpoint")
     p.add_argument("--ratio", type=float, default=0.5, help="fraction of channels removed per group (default 0.5)")
-    p.add_argument("--frames", type=int, default=20_000, help="teacher states collected for distillation")
-    p.add_argument("--steps", type=int, default=2_000, help="distillation Adam steps")
+    p.add_argument("--frames", type=int, default=20_000, help="states collected for distillation per round")
+    p.add_argument("--steps", type=int, default=2_000, help="distillation Adam steps per round")
+    p.add_argument("--rounds", type=int, default=1,
+                   help="distillation rounds: the teacher drives the first, the pruned student each later one and "
+                        "its states are added (DAgger-style; default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the state collection and minibatches")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_run)
