@@ -114,3 +114,20 @@ def test_value_accuracy():
 def test_sliding_average():
     np.testing.assert_allclose(sliding_average([1, 2, 3, 4], 2), [1, 1.5, 2.5, 3.5])
     assert sliding_average([], 3).size == 0
+
+
+def test_training_time_integrates_sps_and_ignores_a_resume_pause(tmp_path):
+    from visnav.reproduce.stages import training_frame, training_time
+
+    run = tmp_path / "runs" / OURS / "seed0"
+    run.mkdir(parents=True)
+    # 100 steps/s for 1000 steps, 50 steps/s for the next 1000; the run stops, resumes an hour later
+    # from its step-1000 checkpoint, logs step 2000 again (now at 100 steps/s) and goes on.
+    rows = [(1000, 0.0, 100.0), (2000, 20.0, 50.0), (2000, 3630.0, 100.0), (3000, 3640.0, 200.0)]
+    lines = ["step,wall_time,name,value"] + [f"{s},{t},charts/SPS,{v}" for s, t, v in rows]
+    (run / "metrics.csv").write_text("\n".join(lines) + "\n")
+    frame = training_frame(tmp_path, "charts/SPS")
+    assert list(frame["step"]) == [1000, 2000, 3000]  # the re-logged step replaces the first one
+    times = training_time(frame)
+    np.testing.assert_allclose(times["value"], [10.0, 20.0, 25.0])
+    assert times["wall_s"].max() > 3600  # row timestamps would have counted the pause

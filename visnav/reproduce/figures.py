@@ -92,11 +92,12 @@ def fig8(curves: pd.DataFrame, path: Path) -> Path:
 
 
 def fig9(curves: pd.DataFrame, runtime: pd.DataFrame, path: Path) -> Path:
-    """Fig 9: success rate of the checkpoints (a) and cumulative training wall-clock time (b)."""
+    """Fig 9: success rate of the checkpoints (a) and cumulative training wall-clock time (b, integrated from
+    each run's ``charts/SPS``, see :func:`visnav.reproduce.stages.training_time`)."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     _finish(axes[0], "(a) success rate of the greedy policy (sim test instances)", "success rate (%)",
             _curve(axes[0], curves, "nsr"), 100 * P.FIG9["convergence"][P_OURS][0])
-    _finish(axes[1], "(b) cumulative training time", "wall-clock time (s)", _curve(axes[1], runtime, "wall_s"))
+    _finish(axes[1], "(b) cumulative training time", "training wall-clock (s)", _curve(axes[1], runtime, "value"))
     fig.suptitle("Fig 9: convergence and runtime")
     return _save(fig, path)
 

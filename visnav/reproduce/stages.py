@@ -269,18 +269,35 @@ def curves_frame(out: str | Path) -> pd.DataFrame:
 
 def training_frame(out: str | Path, name: str) -> pd.DataFrame:
     """One metric of every run's ``metrics.csv``: ``agent, seed, step, value, wall_s`` (wall clock since the
-    run's first row)."""
+    run's first row, which counts the pauses of a resumed run; ``charts/train_wall_s`` does not). A resumed
+    run logs the steps after its last checkpoint again: the last row of each step is kept."""
     rows = []
     for csv in sorted((Path(out) / "runs").glob("*/seed*/metrics.csv")):
         frame = pd.read_csv(csv)
         if frame.empty:
             continue
         start = float(frame["wall_time"].min())
-        part = frame[frame["name"] == name]
+        part = frame[frame["name"] == name].drop_duplicates("step", keep="last")
         for rec in part.itertuples(index=False):
             rows.append({"agent": csv.parent.parent.name, "seed": int(csv.parent.name[4:]), "step": int(rec.step),
                          "value": float(rec.value), "wall_s": float(rec.wall_time) - start})
     return pd.DataFrame(rows, columns=["agent", "seed", "step", "value", "wall_s"])
+
+
+def training_time(sps: pd.DataFrame) -> pd.DataFrame:
+    """Cumulative training wall-clock per run from its ``charts/SPS`` rows, in ``value`` (seconds).
+
+    Each SPS row covers the steps since the previous row at the rate measured over them, so the time
+    to step ``s`` is the sum of ``Δstep / SPS`` up to ``s``. Unlike row timestamps this leaves out the
+    pause of an interrupted and resumed run (its first window after the resume starts when it restarted).
+    """
+    parts = []
+    for _, part in sps.groupby(["agent", "seed"], sort=False):
+        part = part.sort_values("step").copy()
+        spans = part["step"].diff().fillna(part["step"].iloc[0]).clip(lower=0)
+        part["value"] = (spans / part["value"].clip(lower=1e-9)).cumsum()
+        parts.append(part)
+    return pd.concat(parts, ignore_index=True) if parts else sps
 
 
 # --------------------------------------------------------------------------- resources, GIFs
@@ -366,7 +383,7 @@ def write_figures(out: str | Path, traces: Sequence[EpisodeTrace], folder: str |
     """Figs 8–12 from the run directory's curves, training logs and records."""
     folder = Path(folder)
     curves = curves_frame(out)
-    runtime = training_frame(out, "charts/SPS")
+    runtime = training_time(training_frame(out, "charts/SPS"))
     returns = training_frame(out, "charts/episodic_return")
     paths = {"fig8": F.fig8(curves, folder / "fig8.png"), "fig9": F.fig9(curves, runtime, folder / "fig9.png"),
              "fig10": F.fig10(curves, folder / "fig10.png"), "fig11": F.fig11(curves, folder / "fig11.png")}
