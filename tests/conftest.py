@@ -59,3 +59,15 @@ def make_world_env():
     yield factory
     for env in envs:
         env.close()
+
+
+@pytest.fixture(scope="session")
+def straight_checkpoint(tmp_path_factory):
+    """A run folder of improved-reinforce trained for 512 steps on VisNav-Straight-v0 at 32×32 (shared by the
+    tests that need some trained checkpoint, not a good one)."""
+    from visnav.cli import main
+
+    out = tmp_path_factory.mktemp("run") / "straight"
+    assert main(["train", "--algo", "improved-reinforce", "--env", "VisNav-Straight-v0", "--steps", "512", "--out",
+                 str(out), "--set", "env_kwargs.width=32", "--set", "env_kwargs.height=32", "--no-progress"]) == 0
+    return out

@@ -24,12 +24,9 @@ def test_evaluate_planner_json(capsys, tmp_path):
     assert out["accuracy"] == pytest.approx(100.0)
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run") / "straight"
-    assert main(["train", "--algo", "improved-reinforce", "--env", "VisNav-Straight-v0", "--steps", "512", "--out",
-                 str(out), "--set", "env_kwargs.width=32", "--set", "env_kwargs.height=32", "--no-progress"]) == 0
-    return out
+@pytest.fixture
+def checkpoint(straight_checkpoint):
+    return straight_checkpoint
 
 
 def test_evaluate_checkpoint_json(checkpoint, capsys):

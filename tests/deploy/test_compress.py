@@ -15,12 +15,9 @@ from visnav.deploy import compress
 from visnav.deploy.compress import compress_checkpoint
 
 
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run") / "straight"
-    assert main(["train", "--algo", "improved-reinforce", "--env", "VisNav-Straight-v0", "--steps", "512", "--out",
-                 str(out), "--set", "env_kwargs.width=32", "--set", "env_kwargs.height=32", "--no-progress"]) == 0
-    return out
+@pytest.fixture
+def checkpoint(straight_checkpoint):
+    return straight_checkpoint
 
 
 def test_rounds_add_states_the_student_visits(checkpoint, tmp_path, monkeypatch):
