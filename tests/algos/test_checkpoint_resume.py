@@ -133,3 +133,26 @@ def test_existing_run_without_resume_is_refused(tmp_path):
     train("improved-reinforce", out, total_steps=200, **CARTPOLE)
     res = cli("train", "--algo", "improved-reinforce", "--env", "CartPole-v1", "--out", str(out), "--steps", "200")
     assert res.returncode == 2 and "--resume" in res.stderr
+
+
+def test_training_wall_clock_leaves_out_every_evaluation(tmp_path):
+    from visnav.algos.config import CommonConfig
+    from visnav.algos.run import Run
+
+    run = Run("improved-reinforce", CommonConfig(env_id="VisNav-Straight-v0", progress=False), tmp_path / "run")
+
+    class SlowEvaluator:
+        def __call__(self, act):
+            time.sleep(0.4)
+            return {"success_rate": 1.0}
+
+        def close(self):
+            pass
+
+    run._evaluator = SlowEvaluator()
+    first = run.evaluate(100, act=None)["train_wall_s"]
+    time.sleep(0.1)  # "training" between the evaluations
+    second = run.evaluate(200, act=None)["train_wall_s"]
+    assert first < 0.3  # not the 0.4 s of its own evaluation
+    assert 0.09 < second - first < 0.3  # only the 0.1 s between them, neither evaluation
+    run.close()

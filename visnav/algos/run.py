@@ -99,8 +99,9 @@ class Run:
                                         self.cfg.vectorization)
         if step == self._last_eval_step:  # e.g. the final evaluation right after a periodic one
             return self.last_eval
+        trained = self.train_wall_s  # read before the evaluation, which is not training time
         started = time.perf_counter()
-        result = {**self._evaluator(act), "train_wall_s": self.train_wall_s}
+        result = {**self._evaluator(act), "train_wall_s": trained}
         self._eval_seconds += time.perf_counter() - started
         self._last_eval_step = step
         self.logger.scalars({f"eval/{k}": v for k, v in result.items() if np.isfinite(v)}, step)
