@@ -53,3 +53,26 @@ def test_cli_prune_writes_a_checkpoint_and_rejects_bad_rounds(checkpoint, tmp_pa
     assert main(["prune", "--checkpoint", str(checkpoint), "--out", str(tmp_path / "q"), "--rounds", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--rounds" in err[0]
+
+
+def test_half_stores_float16_and_loads_the_same_policy_in_float32(checkpoint, tmp_path):
+    from safetensors import safe_open
+
+    full = compress_checkpoint(checkpoint, tmp_path / "f32", ratio=0.2, frames=32, steps=4, seed=1)
+    half = compress_checkpoint(checkpoint, tmp_path / "f16", ratio=0.2, frames=32, steps=4, seed=1, half=True)
+    with safe_open(half["checkpoint"], "pt") as f:
+        dtypes = {f.get_tensor(k).dtype for k in f.keys() if k.startswith("policy/")}
+    assert torch.float16 in dtypes and torch.float32 not in dtypes
+    assert half["weights_dtype"] == "float16"
+    assert half["weights_mb_after"] == pytest.approx(full["weights_mb_after"] / 2)
+    a, b = load_agent(full["checkpoint"]), load_agent(half["checkpoint"])
+    assert all(p.dtype == torch.float32 for p in b.policy.parameters())
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        obs = {"rgb": rng.integers(0, 256, (3, 32, 32), dtype=np.uint8),
+               "depth": rng.integers(0, 256, (1, 32, 32), dtype=np.uint8),
+               "state": rng.standard_normal(8).astype(np.float32)}
+        logits_a, value_a = a.policy(a._batch(obs))
+        logits_b, value_b = b.policy(b._batch(obs))
+        torch.testing.assert_close(logits_b, logits_a, atol=2e-2, rtol=1e-2)  # float16 weight rounding only
+        torch.testing.assert_close(value_b, value_a, atol=2e-2, rtol=1e-2)

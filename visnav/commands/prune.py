@@ -18,7 +18,7 @@ def _run(args: argparse.Namespace) -> None:
         raise CLIError("--frames, --steps and --rounds must be at least 1")
     try:
         summary = compress_checkpoint(args.checkpoint, args.out, ratio=args.ratio, frames=args.frames,
-                                      steps=args.steps, seed=args.seed, rounds=args.rounds)
+                                      steps=args.steps, seed=args.seed, rounds=args.rounds, half=args.half)
     except CheckpointError as exc:
         raise CLIError(str(exc)) from exc
     if args.json:
@@ -45,5 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="distillation rounds: the teacher drives the first, the pruned student each later one and "
                         "its states are added (DAgger-style; default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the state collection and minibatches")
+    p.add_argument("--half", action="store_true",
+                   help="store the weights as float16: half the file size; they are cast back to float32 on loading")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_run)

@@ -52,7 +52,7 @@ def visited_states(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, A
 
 def compress_checkpoint(checkpoint: str | Path, out_dir: str | Path, ratio: float = 0.5, frames: int = 20_000,
                         steps: int = 2_000, batch_size: int = 128, lr: float = 1e-3, seed: int = 0,
-                        rounds: int = 1) -> dict[str, Any]:
+                        rounds: int = 1, half: bool = False) -> dict[str, Any]:
     """Prunes the policy of ``checkpoint`` by ``ratio`` and distils it; writes a checkpoint into ``out_dir``.
 
     Args:
@@ -66,6 +66,8 @@ def compress_checkpoint(checkpoint: str | Path, out_dir: str | Path, ratio: floa
         lr: distillation learning rate.
         seed: seed of the state collection and the minibatches.
         rounds: distillation rounds (1 = on the teacher's states only).
+        half: store the floating-point weights as float16 (half the bytes; loading casts them back to
+            float32, so the policy computes in float32 with weights rounded to 11 significant bits).
 
     Returns:
         A summary: parameters and weight MB before/after, the final distillation loss, the written path.
@@ -87,13 +89,16 @@ def compress_checkpoint(checkpoint: str | Path, out_dir: str | Path, ratio: floa
         losses = finetune_distill(student, teacher, states, steps=steps, batch_size=batch_size, lr=lr, seed=seed + r)
     student.eval()
     weights = module_tensors("policy", student.state_dict())
+    if half:
+        weights = {k: v.half() if v.is_floating_point() else v for k, v in weights.items()}
     summary = {
         "teacher": str(checkpoint), "teacher_step": int(meta.get("step", 0)), "prune_ratio": ratio,
         "params_before": report.params_before, "params_after": count_params(student),
         "weights_mb_before": 4 * report.params_before / 1e6,
         "weights_mb_after": sum(t.numel() * t.element_size() for t in weights.values()) / 1e6,
         "distill_frames": frames * rounds, "distill_steps": steps * rounds,
-        "distill_rounds": rounds, "distill_loss_final": float(np.mean(losses[-50:])),
+        "distill_rounds": rounds,
+        "weights_dtype": "float16" if half else "float32", "distill_loss_final": float(np.mean(losses[-50:])),
     }
     path = save_checkpoint(out_dir, int(meta.get("step", 0)), weights,
                            {"algo": meta.get("algo", "improved-reinforce"), "config": cfg, "compressed": summary},
