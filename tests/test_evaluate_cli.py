@@ -68,3 +68,18 @@ def test_export_matches_the_torch_policy(checkpoint, tmp_path, capsys):
     logits, value = ort(batch)
     assert int(np.argmax(logits[0])) == agent.act(obs)
     assert float(np.ravel(value)[0]) == pytest.approx(agent.value(obs), abs=1e-3)
+
+
+def test_evaluate_one_suite_group(capsys, tmp_path):
+    from visnav.sim.suite import get_suite
+
+    records = tmp_path / "g.jsonl"
+    assert main(["evaluate", "--planner", "--suite", "robustness/speed_2-4", "--episodes", "2", "--records",
+                 str(records), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 2 and out["suite"] == "robustness/speed_2-4"
+    wanted = [si.id for si in get_suite("robustness/speed_2-4", "test")[:2]]
+    assert [t.scenario_id for t in read_jsonl(records)] == wanted
+    assert main(["evaluate", "--planner", "--suite", "robustness/fast", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no group 'fast'" in err[0] and "speed_2-4" in err[0]

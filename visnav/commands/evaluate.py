@@ -13,10 +13,14 @@ def _run(args: argparse.Namespace) -> None:
     from visnav.eval.metrics import aggregate_metrics
     from visnav.eval.records import append_jsonl
     from visnav.eval.runner import evaluate
-    from visnav.sim.suite import SUITE_NAMES
+    from visnav.sim.suite import SUITE_NAMES, suite_groups
 
-    if args.suite not in SUITE_NAMES:
-        raise CLIError(f"unknown suite '{args.suite}' (known: {', '.join(SUITE_NAMES)})")
+    suite, _, group = args.suite.partition("/")
+    if suite not in SUITE_NAMES:
+        raise CLIError(f"unknown suite '{suite}' (known: {', '.join(SUITE_NAMES)})")
+    groups = [g.name for g in suite_groups(suite)]
+    if group and group not in groups:
+        raise CLIError(f"suite '{suite}' has no group '{group}' (groups: {', '.join(groups)})")
     if args.planner:
         from visnav.algos.planner import PlannerAgent
 
@@ -55,7 +59,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Run a trained checkpoint (greedy) or the classical planner over the instances "
                                    "of a named suite and print the SPEC §6 metrics.")
     add_policy_source(p, "checkpoint file or run folder of any visnav train algorithm", planner=True)
-    p.add_argument("--suite", required=True, help="sim, extreme, robustness or urban")
+    p.add_argument("--suite", required=True,
+                   help="sim, extreme, robustness or urban, or one group of it as SUITE/GROUP (e.g. "
+                        "robustness/speed_2-4; episode k of the selection uses noise seed --seed + k)")
     p.add_argument("--split", default="test", choices=["train", "test"], help="which split of the suite")
     p.add_argument("--episodes", type=int, default=None, help="evaluate only the first N instances")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor-noise streams")
