@@ -54,6 +54,7 @@ class ExpertLabeller:
         self.sim = sim
         self.expert = BatchExpert(PlannerConfig().memoryless() if memoryless else None)
         self.temperature = temperature
+        self.costs: np.ndarray | None = None  # (N, 6) planner costs of the last call
 
     def __call__(self) -> tuple[np.ndarray, np.ndarray]:
         """``(actions, targets)``: (N,) int64 planner actions and (N, 6) float32 target distributions.

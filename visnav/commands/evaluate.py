@@ -13,14 +13,15 @@ def _run(args: argparse.Namespace) -> None:
     from visnav.eval.metrics import aggregate_metrics
     from visnav.eval.records import append_jsonl
     from visnav.eval.runner import evaluate
-    from visnav.sim.suite import SUITE_NAMES, suite_groups
+    from visnav.sim.suite import SUITE_NAMES, get_suite
 
-    suite, _, group = args.suite.partition("/")
+    suite = args.suite.partition("/")[0]
     if suite not in SUITE_NAMES:
         raise CLIError(f"unknown suite '{suite}' (known: {', '.join(SUITE_NAMES)})")
-    groups = [g.name for g in suite_groups(suite)]
-    if group and group not in groups:
-        raise CLIError(f"suite '{suite}' has no group '{group}' (groups: {', '.join(groups)})")
+    try:  # a SUITE/GROUP selection: the suite's own check names the known groups
+        get_suite(args.suite, args.split)
+    except KeyError as exc:
+        raise CLIError(exc.args[0]) from exc
     if args.planner:
         from visnav.algos.planner import PlannerAgent
 

@@ -72,13 +72,13 @@ def compress_checkpoint(checkpoint: str | Path, out_dir: str | Path, ratio: floa
     Returns:
         A summary: parameters and weight MB before/after, the final distillation loss, the written path.
     """
+    if rounds < 1:
+        raise ValueError(f"rounds={rounds} must be at least 1")
     teacher, meta = load_policy(checkpoint)
     cfg = meta["config"]
     torch.manual_seed(seed)
     student = copy.deepcopy(teacher).train()
     report = prune_policy(student, ratio)
-    if rounds < 1:
-        raise ValueError(f"rounds={rounds} must be at least 1")
     env_id, env_kwargs = cfg["env_id"], dict(cfg.get("env_kwargs") or {})
     states = visited_states(teacher, env_id, env_kwargs, frames, seed=seed)
     losses = finetune_distill(student, teacher, states, steps=steps, batch_size=batch_size, lr=lr, seed=seed)

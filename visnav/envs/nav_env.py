@@ -125,10 +125,8 @@ class VisNavEnv(gym.Env):
         self.observation_space = observation_space(self.cfg)
         self._source = source if source is not None else make_source(self.cfg)
         self._keys = self.cfg.observation_keys
-        self._past_depth = (PastDepth(1, self.cfg.past_depth_lag, (1, self.cfg.camera.height, self.cfg.camera.width))
-                            if PAST_DEPTH_KEY in self._keys else None)
-        self._stuck = (StuckMonitor(1, self.cfg.stuck_timeout_s, self.cfg.robot.decision_hz)
-                       if self.cfg.stuck_timeout_s is not None else None)
+        self._past_depth = PastDepth.for_config(self.cfg, 1)
+        self._stuck = StuckMonitor.for_config(self.cfg, 1)
         self.instance: Instance | None = None
         self._trail: list[tuple[float, float]] = []
         self._last_rgb: np.ndarray | None = None

@@ -15,7 +15,12 @@ motion in metres. Off by default (SPEC §2); ask for it with ``observation_keys=
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from visnav.envs.config import EnvConfig
 
 PAST_DEPTH_KEY = "past_depth"
 
@@ -35,6 +40,14 @@ class PastDepth:
         self.lag = lag
         self._frames = np.zeros((n, lag, *shape), dtype=np.uint8)
         self._cursor = 0
+
+    @classmethod
+    def for_config(cls, cfg: EnvConfig, n: int) -> PastDepth | None:
+        """The ring an env with :class:`~visnav.envs.config.EnvConfig` ``cfg`` and ``n`` instances needs
+        (``None`` without the ``past_depth`` key)."""
+        if PAST_DEPTH_KEY not in cfg.observation_keys:
+            return None
+        return cls(n, cfg.past_depth_lag, (1, cfg.camera.height, cfg.camera.width))
 
     def start(self, indices: np.ndarray, depth: np.ndarray) -> np.ndarray:
         """New episodes of ``indices`` begin with frames ``depth``; returns their past depth (the same frames)."""

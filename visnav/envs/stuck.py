@@ -14,8 +14,12 @@ for its own envs only.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from visnav.envs.config import EnvConfig
 
 #: m/s: a robot slower than this counts as standing still
 STOPPED_SPEED = 0.05
@@ -35,6 +39,14 @@ class StuckMonitor:
             raise ValueError(f"stuck_timeout_s={timeout_s} must be positive")
         self.limit = max(1, math.ceil(timeout_s * decision_hz))
         self._still = np.zeros(n, dtype=np.int64)
+
+    @classmethod
+    def for_config(cls, cfg: EnvConfig, n: int) -> StuckMonitor | None:
+        """The monitor an env with :class:`~visnav.envs.config.EnvConfig` ``cfg`` and ``n`` instances needs
+        (``None`` while ``stuck_timeout_s`` is off)."""
+        if cfg.stuck_timeout_s is None:
+            return None
+        return cls(n, cfg.stuck_timeout_s, cfg.robot.decision_hz)
 
     def start(self, indices: np.ndarray) -> None:
         """Episodes of ``indices`` begin: their counters restart."""

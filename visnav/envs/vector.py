@@ -69,11 +69,8 @@ class VisNavVectorEnv(VectorEnv):
         self._rngs = [np.random.default_rng(i) for i in range(num_envs)]
         self._noise_rng = np.random.default_rng(0)
         self._keys = self.cfg.observation_keys
-        shape = (1, self.cfg.camera.height, self.cfg.camera.width)
-        self._past_depth = (PastDepth(num_envs, self.cfg.past_depth_lag, shape)
-                            if PAST_DEPTH_KEY in self._keys else None)
-        self._stuck = (StuckMonitor(num_envs, self.cfg.stuck_timeout_s, self.cfg.robot.decision_hz)
-                       if self.cfg.stuck_timeout_s is not None else None)
+        self._past_depth = PastDepth.for_config(self.cfg, num_envs)
+        self._stuck = StuckMonitor.for_config(self.cfg, num_envs)
         self.instances: list = [None] * num_envs
         self.episode_returns = np.zeros(num_envs)
         self.episode_lengths = np.zeros(num_envs, dtype=np.int64)

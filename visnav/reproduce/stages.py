@@ -269,7 +269,7 @@ def curves_frame(out: str | Path) -> pd.DataFrame:
 
 def training_frame(out: str | Path, name: str) -> pd.DataFrame:
     """One metric of every run's ``metrics.csv``: ``agent, seed, step, value, wall_s`` (wall clock since the
-    run's first row, which counts the pauses of a resumed run; ``charts/train_wall_s`` does not). A resumed
+    run's first row, which counts the pauses of a resumed run; :func:`training_time` does not). A resumed
     run logs the steps after its last checkpoint again: the last row of each step is kept."""
     rows = []
     for csv in sorted((Path(out) / "runs").glob("*/seed*/metrics.csv")):
