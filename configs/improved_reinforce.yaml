@@ -98,6 +98,13 @@ imitation_buffer: 100000
 imitation_batch_size: 256
 # Replayed imitation minibatch updates after each rollout update (0 = imitate the rollout only).
 imitation_updates: 1
+# Strength of the photometric jitter (brightness, contrast, colour balance) of the ``rgb`` image in replayed
+# imitation minibatches, so the actor does not learn obstacles by their colour under the training light (the
+# test split's lighting combinations are new); 0 = none. See :class:`visnav.algos.imitation.PhotometricJitter`.
+imitation_augment: 0.0
+# Probability that a replayed imitation state's ``rgb`` image is replaced by flat grey, so the actor must also
+# drive from depth alone; 0 = never.
+imitation_rgb_dropout: 0.0
 # After the warm start, the weight of a replayed imitation term (one minibatch of the warm start's labelled
 # states) added to each policy-gradient update, which keeps the fine-tuned actor near the planner (DAPG-style,
 # Rajeswaran et al. 2018); 0 = the paper's update alone.

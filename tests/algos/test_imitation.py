@@ -8,7 +8,14 @@ import torch
 
 from tests.algos.conftest import FAST_ENV, metric
 from visnav.algos.envs import make_vector_env
-from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, imitation_loss, soft_targets, takeover_mask
+from visnav.algos.imitation import (
+    ExpertLabeller,
+    LabelledBuffer,
+    PhotometricJitter,
+    imitation_loss,
+    soft_targets,
+    takeover_mask,
+)
 from visnav.algos.planner import ClassicalPlanner
 from visnav.config import ConfigError
 from visnav.train import train
@@ -118,6 +125,64 @@ def test_takeover_lets_the_planner_drive_an_untrained_actor(tmp_path):
     assert rates[0] > 0.4  # an untrained actor rarely picks the planner's cheapest action
     success = [v for _, v in metric(out, "charts/success_rate")]
     assert success and success[-1] >= 0.8
+
+
+def _rgbd_batch(n: int = 64) -> dict[str, torch.Tensor]:
+    gen = torch.Generator().manual_seed(0)
+    return {"rgb": torch.randint(40, 200, (n, 3, 8, 8), dtype=torch.uint8, generator=gen),
+            "depth": torch.randint(0, 256, (n, 1, 8, 8), dtype=torch.uint8, generator=gen),
+            "state": torch.randn(n, 8, generator=gen)}
+
+
+def test_jitter_changes_only_the_colour_image_within_its_factor_range():
+    obs = _rgbd_batch()
+    out = PhotometricJitter(0.6)(obs, np.random.default_rng(0))
+    assert out["rgb"].dtype == torch.uint8 and out["rgb"].shape == obs["rgb"].shape
+    assert out["depth"] is obs["depth"] and out["state"] is obs["state"]
+    ratio = out["rgb"].float().mean(dim=(1, 2, 3)) / obs["rgb"].float().mean(dim=(1, 2, 3))
+    # brightness × channel gain lie in exp(±0.8); clipping at 255 only lowers bright samples
+    assert ratio.min() > np.exp(-0.8) - 0.02 and ratio.max() < np.exp(0.8) + 0.02
+    assert ratio.std() > 0.15  # factors differ from sample to sample
+    same = PhotometricJitter(0.6)(obs, np.random.default_rng(0))
+    assert torch.equal(same["rgb"], out["rgb"])  # the run's generator makes it reproducible
+
+
+def test_jitter_dropout_makes_flat_grey_images_and_off_is_the_identity():
+    obs = _rgbd_batch(400)
+    out = PhotometricJitter(0.0, dropout=0.25)(obs, np.random.default_rng(1))
+    flat = (out["rgb"].flatten(1).float().std(dim=1) == 0)
+    assert 0.17 < flat.float().mean() < 0.33
+    mean = obs["rgb"].float().mean(dim=(1, 2, 3))
+    np.testing.assert_allclose(out["rgb"][flat][:, 0, 0, 0].float(), mean[flat].round(), atol=0.51)
+    assert torch.equal(out["rgb"][~flat], obs["rgb"][~flat])  # strength 0: kept samples are untouched
+    rng = np.random.default_rng(2)
+    state = rng.bit_generator.state
+    assert PhotometricJitter(0.0, 0.0)(obs, rng) is obs and rng.bit_generator.state == state  # off: no draws
+
+
+def test_training_jitters_every_replayed_minibatch_and_nothing_else(tmp_path, monkeypatch):
+    seen = []
+    original = PhotometricJitter.__call__
+
+    def spy(self, obs, rng):
+        out = original(self, obs, rng)
+        seen.append((len(obs["rgb"]), torch.equal(out["rgb"], obs["rgb"])))
+        return out
+
+    monkeypatch.setattr(PhotometricJitter, "__call__", spy)
+    train("improved-reinforce", tmp_path / "run", env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=640,
+          num_envs=8, imitation_steps=480, imitation_updates=2, imitation_batch_size=32, imitation_augment=0.5,
+          finetune_imitation_coef=1.0, eval_every=0, eval_episodes=2, seed=0, progress=False, checkpoint_every=0)
+    # 640 steps = 16 updates of 5 × 8 states: 12 imitating (2 replayed batches each), 4 fine-tuning (1 each)
+    assert len(seen) == 12 * 2 + 4
+    assert all(n == 32 for n, _ in seen[2:]) and not any(unchanged for _, unchanged in seen)
+
+
+def test_jitter_rejects_bad_settings():
+    with pytest.raises(ConfigError, match="imitation_augment"):
+        PhotometricJitter(-0.1)
+    with pytest.raises(ConfigError, match="imitation_rgb_dropout"):
+        train("improved-reinforce", "/nonexistent/never", imitation_rgb_dropout=1.5)
 
 
 def test_improved_reinforce_config_rejects_bad_mix():

@@ -120,6 +120,55 @@ class LabelledBuffer:
         return ({k: torch.from_numpy(v[idx]) for k, v in self.obs.items()}, torch.from_numpy(self.targets[idx]))
 
 
+class PhotometricJitter:
+    """Random photometric changes to the ``rgb`` image of replayed minibatches (data augmentation).
+
+    The suite's test split holds (layout, obstacle, lighting) combinations never seen in training, so a
+    policy that recognises obstacles by their colour under the training light drives into them under a new
+    one. Jittering brightness, contrast and colour balance, and now and then removing the colour image
+    altogether (flat grey), pushes the policy to rely on what lighting does not change: the depth image and
+    the shapes in the colour one (image augmentation as in RAD, Laskin et al. 2020). Depth and vector keys
+    are left alone.
+
+    Args:
+        strength: ``s`` of the log-uniform factors, per sample: brightness ``exp(U(−s, s))``, contrast about the
+            image mean ``exp(U(−s/2, s/2))``, per-channel gain ``exp(U(−s/3, s/3))``; 0 = none of these.
+        dropout: probability that a sample's colour image is replaced by flat grey (its mean).
+
+    Raises:
+        ConfigError: a negative strength or a dropout outside [0, 1].
+    """
+
+    def __init__(self, strength: float, dropout: float = 0.0) -> None:
+        if strength < 0:
+            raise ConfigError("imitation_augment: must not be negative")
+        if not 0.0 <= dropout <= 1.0:
+            raise ConfigError("imitation_rgb_dropout: must be in [0, 1]")
+        self.strength = strength
+        self.dropout = dropout
+
+    @property
+    def active(self) -> bool:
+        """Whether a call changes anything."""
+        return self.strength > 0 or self.dropout > 0
+
+    def __call__(self, obs: dict[str, torch.Tensor], rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """``obs`` with its channel-first uint8 ``rgb`` (B, 3, H, W) jittered (other keys unchanged)."""
+        rgb = obs.get("rgb")
+        if not self.active or rgb is None or rgb.dtype != torch.uint8 or rgb.ndim != 4 or rgb.shape[1] != 3:
+            return obs
+        n, s = rgb.shape[0], self.strength
+        x = rgb.float()
+        mean = x.mean(dim=(1, 2, 3), keepdim=True)
+        contrast = torch.from_numpy(np.exp(rng.uniform(-s / 2, s / 2, (n, 1, 1, 1)))).float()
+        gain = np.exp(rng.uniform(-s, s, (n, 1, 1, 1)) + rng.uniform(-s / 3, s / 3, (n, 3, 1, 1)))
+        x = ((x - mean) * contrast + mean) * torch.from_numpy(gain).float()
+        drop = torch.from_numpy(rng.random(n) < self.dropout)
+        if drop.any():
+            x[drop] = mean[drop].expand(-1, 3, *x.shape[2:])
+        return {**obs, "rgb": x.round_().clamp_(0, 255).to(torch.uint8)}
+
+
 def imitation_loss(logits: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
     """Mean cross-entropy of the policy's logits to (N, A) target distributions (one-hot: the expert's actions)."""
     return -(targets * torch.log_softmax(logits, dim=1)).sum(dim=1).mean()

@@ -35,7 +35,7 @@ import torch
 
 from visnav.algos.config import CommonConfig
 from visnav.algos.envs import final_observations, finished_episodes, make_vector_env
-from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, imitation_loss, takeover_mask
+from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, PhotometricJitter, imitation_loss, takeover_mask
 from visnav.algos.run import Run
 from visnav.algos.torch_base import adam, greedy, linear, make_policy, obs_tensor, pack, unpack
 from visnav.config import ConfigError
@@ -105,6 +105,13 @@ class Config(CommonConfig):
     """States per replayed imitation minibatch."""
     imitation_updates: int = 1
     """Replayed imitation minibatch updates after each rollout update (0 = imitate the rollout only)."""
+    imitation_augment: float = 0.0
+    """Strength of the photometric jitter (brightness, contrast, colour balance) of the ``rgb`` image in replayed
+    imitation minibatches, so the actor does not learn obstacles by their colour under the training light (the
+    test split's lighting combinations are new); 0 = none. See :class:`visnav.algos.imitation.PhotometricJitter`."""
+    imitation_rgb_dropout: float = 0.0
+    """Probability that a replayed imitation state's ``rgb`` image is replaced by flat grey, so the actor must
+    also drive from depth alone; 0 = never."""
     finetune_imitation_coef: float = 0.0
     """After the warm start, the weight of a replayed imitation term (one minibatch of the warm start's
     labelled states) added to each policy-gradient update, which keeps the fine-tuned actor near the planner
@@ -126,6 +133,7 @@ class Config(CommonConfig):
             raise ConfigError("imitation_temperature: must not be negative")
         if self.takeover_margin < 0:
             raise ConfigError("takeover_margin: must not be negative (0 = off)")
+        PhotometricJitter(self.imitation_augment, self.imitation_rgb_dropout)  # validates both
         if self.imitation_steps < 0 or self.imitation_updates < 0 or self.imitation_batch_size < 1:
             raise ConfigError("imitation_steps/imitation_updates: must not be negative; imitation_batch_size ≥ 1")
 
@@ -168,6 +176,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
+    jitter = PhotometricJitter(cfg.imitation_augment, cfg.imitation_rgb_dropout)
     stats: dict[str, Any] = {}
     while step < cfg.total_steps:
         # --- rollout: n_steps batched forward passes (graph kept for the update) -----------------
@@ -233,7 +242,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
         if not imitating and buffer is not None and cfg.finetune_imitation_coef > 0:
             replay_obs, replay_targets = buffer.sample(cfg.imitation_batch_size, rng)
-            bc_loss = imitation_loss(policy(replay_obs)[0], replay_targets)
+            bc_loss = imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets)
             loss = loss + cfg.finetune_imitation_coef * bc_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -242,7 +251,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         if imitating and buffer is not None:
             for _ in range(cfg.imitation_updates):
                 replay_obs, replay_targets = buffer.sample(cfg.imitation_batch_size, rng)
-                replay_loss = cfg.imitation_coef * imitation_loss(policy(replay_obs)[0], replay_targets)
+                replay_loss = cfg.imitation_coef * imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets)
                 optimizer.zero_grad(set_to_none=True)
                 replay_loss.backward()
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
