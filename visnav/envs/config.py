@@ -66,6 +66,11 @@ class EnvConfig:
         scenario: fixes parts of the drawn scenarios.
         split: suite layout only: ``train | test``.
         suite: suite layout only: named suite (``train_test`` = the 1,000-instance suite).
+        curriculum: suite layout only: share of the draws that favour what the learner fails (a
+            curriculum over the suite, prioritised level replay as in Jiang et al. 2021): with this
+            probability an instance's (layout, obstacle, lighting) combination is drawn in proportion
+            to the failure rate of this env's episodes on it so far (Laplace-smoothed, ½ before any),
+            then an instance of it uniformly; otherwise uniformly. 0 = uniform draws.
     """
 
     layout: str = "straight"
@@ -82,6 +87,7 @@ class EnvConfig:
     scenario: ScenarioOverrides = field(default_factory=ScenarioOverrides)
     split: str = "train"
     suite: str = "train_test"
+    curriculum: float = 0.0
 
     def __post_init__(self) -> None:
         if self.layout not in (*LAYOUT_KINDS, "suite"):
@@ -100,6 +106,10 @@ class EnvConfig:
             raise ConfigError(f"weather: {self.weather!r} is not one of {sorted(WEATHER_PRESETS)}")
         if isinstance(self.lighting, str) and self.lighting not in LIGHTING_PRESETS:
             raise ConfigError(f"lighting: {self.lighting!r} is not one of {sorted(LIGHTING_PRESETS)}")
+        if not 0.0 <= self.curriculum <= 1.0:
+            raise ConfigError(f"curriculum: {self.curriculum} is outside [0, 1]")
+        if self.curriculum > 0 and self.layout != "suite":
+            raise ConfigError("curriculum: needs the suite layout (VisNav-Suite-v0)")
         if self.split not in ("train", "test"):
             raise ConfigError(f"split: {self.split!r} is not 'train' or 'test'")
 

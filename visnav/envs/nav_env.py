@@ -12,7 +12,7 @@ from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import ROUTE_DIM, route_points
-from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource
+from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource, report_outcome
 from visnav.envs.stuck import StuckMonitor
 from visnav.sim import kernels as K
 from visnav.sim import world as W
@@ -156,6 +156,8 @@ class VisNavEnv(gym.Env):
             info["stuck"] = bool(self._stuck.update(np.array([info["speed"]]))[0]) and not terminated
             info["timeout"] = info["timeout"] or info["stuck"]
         truncated = info["timeout"]
+        if terminated or truncated:
+            report_outcome(self._source, self.instance, bool(info["success"]))
         if self.render_mode is not None:
             self._trail.append(info["pose"][:2])
         return self._observation(), reward, terminated, truncated, info

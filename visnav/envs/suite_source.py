@@ -26,7 +26,9 @@ __all__ = ["SuiteSource", "render_instance_png", "suite_env_kwargs", "suite_rows
 
 
 class SuiteSource:
-    """Draws the instances of ``cfg.suite`` / ``cfg.split`` uniformly at random.
+    """Draws the instances of ``cfg.suite`` / ``cfg.split`` uniformly at random, or with
+    ``cfg.curriculum`` > 0 partly in proportion to the failure rate of each instance's
+    (layout, obstacle, lighting) combination (fed back by the env through :meth:`report`).
 
     Args:
         cfg: environment config; ``cfg.suite`` selects the instances (see the module docstring)
@@ -47,6 +49,15 @@ class SuiteSource:
         self.instances: tuple[SuiteInstance, ...] = tuple(instances)
         if not self.instances:
             raise ConfigError(f"suite: {cfg.suite!r} has no {cfg.split!r} instances")
+        combos = sorted({si.combination for si in self.instances})
+        self._combo_of = {si.id: combos.index(si.combination) for si in self.instances}
+        self._members = [np.array([k for k, si in enumerate(self.instances) if si.combination == c])
+                         for c in combos]
+        self.combinations: tuple[tuple[str, str, str], ...] = tuple(combos)
+        self.episodes = np.zeros(len(combos), dtype=np.int64)
+        """Episodes reported per combination (of :attr:`combinations`)."""
+        self.failures = np.zeros(len(combos), dtype=np.int64)
+        """Failed episodes reported per combination."""
 
     def __len__(self) -> int:
         return len(self.instances)
@@ -59,9 +70,26 @@ class SuiteSource:
         weather, lighting = conditions(si.weather, si.lighting)
         return Instance(spec, world, weather, lighting, instance_id=si.id)
 
+    def failure_weights(self) -> np.ndarray:
+        """(combinations,) draw probabilities of the prioritised draws: Laplace-smoothed failure rates,
+        normalised (uniform over combinations before any report)."""
+        rate = (self.failures + 1.0) / (self.episodes + 2.0)
+        return rate / rate.sum()
+
     def draw(self, rng: np.random.Generator) -> Instance:
-        """A uniformly drawn instance (one integer from ``rng``)."""
+        """A drawn instance: uniform (one integer from ``rng``), or with ``cfg.curriculum`` > 0 a
+        prioritised draw with that probability (see the class docstring)."""
+        if self.cfg.curriculum > 0 and rng.random() < self.cfg.curriculum:
+            members = self._members[int(rng.choice(len(self._members), p=self.failure_weights()))]
+            return self.instance(int(members[rng.integers(len(members))]))
         return self.instance(int(rng.integers(len(self.instances))))
+
+    def report(self, instance: Instance, success: bool) -> None:
+        """Counts an episode's outcome for its instance's combination (instances from elsewhere are ignored)."""
+        combo = self._combo_of.get(instance.instance_id)
+        if combo is not None:
+            self.episodes[combo] += 1
+            self.failures[combo] += not success
 
 
 def suite_env_kwargs(instance: SuiteInstance | str, **kwargs: Any) -> dict[str, Any]:

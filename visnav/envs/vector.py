@@ -22,6 +22,7 @@ from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.nav_env import make_source, observation_space, step_info
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import route_points
+from visnav.envs.scenario_source import report_outcome
 from visnav.envs.stuck import StuckMonitor
 from visnav.sim import kernels as K
 from visnav.sim.noise import apply_noise
@@ -144,6 +145,7 @@ class VisNavVectorEnv(VectorEnv):
                     fi["stuck"] = bool(stuck[i])
                     fi["timeout"] = fi["timeout"] or fi["stuck"]
                 final_info[i] = fi
+                report_outcome(self._source, self.instances[i], bool(info["success"][i]))
                 self._start_episode(i)
             fresh = self._observation(np.flatnonzero(done), start=True)
             for k in obs:
