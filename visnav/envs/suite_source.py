@@ -50,10 +50,10 @@ class SuiteSource:
         if not self.instances:
             raise ConfigError(f"suite: {cfg.suite!r} has no {cfg.split!r} instances")
         combos = sorted({si.combination for si in self.instances})
-        self._combo_of = {si.id: combos.index(si.combination) for si in self.instances}
-        self._members = [np.array([k for k, si in enumerate(self.instances) if si.combination == c])
-                         for c in combos]
         self.combinations: tuple[tuple[str, str, str], ...] = tuple(combos)
+        combo_index = np.array([combos.index(si.combination) for si in self.instances])
+        self._combo_of = {si.id: int(c) for si, c in zip(self.instances, combo_index, strict=True)}
+        self._members = [np.flatnonzero(combo_index == c) for c in range(len(combos))]
         self.episodes = np.zeros(len(combos), dtype=np.int64)
         """Episodes reported per combination (of :attr:`combinations`)."""
         self.failures = np.zeros(len(combos), dtype=np.int64)
