@@ -84,6 +84,11 @@ imitation_temperature: 0.0
 # Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a function
 # of the current state alone; False = the planner exactly as it drives.
 imitation_memoryless: false
+# Decision steps the labelling planner holds the first action of each candidate before its continuation (its
+# ``first_steps``; 2 = the planner as it drives). Longer holds price an action by what happens when the learner
+# keeps it for a while: a swerve the learner starts late, or an action that stays safe only if an exact
+# correction follows at once, then costs more.
+imitation_first_hold: 2
 # DAgger β at the start: probability that the planner's action is executed instead of the policy's; falls
 # linearly to 0 over the imitation phase.
 expert_mix_start: 0.5

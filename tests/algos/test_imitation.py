@@ -16,7 +16,7 @@ from visnav.algos.imitation import (
     soft_targets,
     takeover_mask,
 )
-from visnav.algos.planner import ClassicalPlanner
+from visnav.algos.planner import ClassicalPlanner, PlannerConfig
 from visnav.config import ConfigError
 from visnav.train import train
 
@@ -98,6 +98,33 @@ def test_soft_labeller_puts_the_most_mass_on_the_planners_action():
         spread.append((targets > 0.05).sum(1))
         envs.step(labels)
     assert np.mean(spread) > 1.2  # near-ties share the mass: not one-hot
+
+
+def test_labeller_with_a_longer_first_hold_prices_actions_as_that_planner_does():
+    from dataclasses import replace
+
+    envs = make_vector_env("VisNav-Curve-v0", 2, FAST_ENV)
+    envs.reset(seed=4)
+    labeller = ExpertLabeller(envs, temperature=0.15, first_hold=6)
+    base = PlannerConfig()
+    reference = ClassicalPlanner(replace(base, local=replace(base.local, first_steps=6)))
+    reference.reset(envs.sim, 0)
+    default = ClassicalPlanner()
+    default.reset(envs.sim, 0)
+    differs = 0
+    for _ in range(40):
+        labels, _ = labeller()
+        assert labels[0] == reference.act(envs.sim, 0)
+        np.testing.assert_allclose(labeller.costs[0], reference.last_action_costs)
+        default.act(envs.sim, 0)
+        differs += not np.allclose(default.last_action_costs, reference.last_action_costs)
+        envs.step(labels)
+    assert differs > 10  # the hold changes the prices, it is not ignored
+
+
+def test_first_hold_must_be_positive():
+    with pytest.raises(ConfigError, match="imitation_first_hold"):
+        train("improved-reinforce", "/nonexistent/never", imitation_first_hold=0)
 
 
 def test_labeller_needs_the_native_vector_env():

@@ -38,12 +38,16 @@ class ExpertLabeller:
         memoryless: label with the planner's :meth:`~visnav.algos.planner.PlannerConfig.memoryless`
             variant, so a label depends on the state only, not on the labeller's previous decisions
             (which the learner did not necessarily follow).
+        first_hold: decision steps the planner holds the first action of every candidate
+            (:attr:`~visnav.algos.planner.LocalPlannerConfig.first_steps`; 2 = as it drives).
 
     Raises:
         ConfigError: the env is not visnav's native vector env, or the temperature is negative.
     """
 
-    def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False) -> None:
+    def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False, first_hold: int = 2) -> None:
+        from dataclasses import replace
+
         from visnav.algos.planner import BatchExpert, PlannerConfig
 
         sim = getattr(getattr(envs, "unwrapped", envs), "sim", None)
@@ -52,7 +56,8 @@ class ExpertLabeller:
         if temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
         self.sim = sim
-        self.expert = BatchExpert(PlannerConfig().memoryless() if memoryless else None)
+        config = PlannerConfig().memoryless() if memoryless else PlannerConfig()
+        self.expert = BatchExpert(replace(config, local=replace(config.local, first_steps=first_hold)))
         self.temperature = temperature
         self.costs: np.ndarray | None = None  # (N, 6) planner costs of the last call
 

@@ -91,6 +91,11 @@ class Config(CommonConfig):
     imitation_memoryless: bool = False
     """Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a
     function of the current state alone; False = the planner exactly as it drives."""
+    imitation_first_hold: int = 2
+    """Decision steps the labelling planner holds the first action of each candidate before its continuation
+    (its ``first_steps``; 2 = the planner as it drives). Longer holds price an action by what happens when the
+    learner keeps it for a while: a swerve the learner starts late, or an action that stays safe only if an
+    exact correction follows at once, then costs more."""
     expert_mix_start: float = 0.5
     """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
     falls linearly to 0 over the imitation phase."""
@@ -131,6 +136,8 @@ class Config(CommonConfig):
             raise ConfigError("finetune_imitation_coef: must not be negative")
         if self.imitation_temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
+        if self.imitation_first_hold < 1:
+            raise ConfigError("imitation_first_hold: must be at least 1")
         if self.takeover_margin < 0:
             raise ConfigError("takeover_margin: must not be negative (0 = off)")
         PhotometricJitter(self.imitation_augment, self.imitation_rgb_dropout)  # validates both
@@ -173,7 +180,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     obs, _ = envs.reset(seed=run.env_seed)
     labeller = None
     if cfg.imitation_steps > step:
-        labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless)
+        labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless,
+                                  cfg.imitation_first_hold)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     jitter = PhotometricJitter(cfg.imitation_augment, cfg.imitation_rgb_dropout)
