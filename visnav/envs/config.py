@@ -17,8 +17,8 @@ from visnav.sim.scenarios import LAYOUT_KINDS
 
 OBSERVATION_KEYS = ("rgb", "depth", "state")
 #: keys an observation may also hold when asked for (see :mod:`visnav.envs.route` and
-#: :mod:`visnav.envs.past_depth`)
-OPTIONAL_OBSERVATION_KEYS = ("route", "past_depth")
+#: :mod:`visnav.envs.past_depth`; ``objects`` is privileged ground truth, :mod:`visnav.envs.objects`)
+OPTIONAL_OBSERVATION_KEYS = ("route", "past_depth", "objects")
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
+from visnav.envs.objects import OBJECTS_DIM, nearest_objects
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import ROUTE_DIM, route_points
 from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource, report_outcome
@@ -34,6 +35,7 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
         "depth": spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
         "state": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(8,), dtype=np.float32),
         "route": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(ROUTE_DIM,), dtype=np.float32),
+        "objects": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(OBJECTS_DIM,), dtype=np.float32),
         PAST_DEPTH_KEY: spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
     }
     return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
@@ -169,6 +171,8 @@ class VisNavEnv(gym.Env):
         obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[0].copy()}
         if "route" in self._keys:
             obs["route"] = route_points(self.sim, np.zeros(1, dtype=np.int64))[0]
+        if "objects" in self._keys:
+            obs["objects"] = nearest_objects(self.sim, np.zeros(1, dtype=np.int64))[0]
         if self._past_depth is not None:
             batch = depth[None]
             past = self._past_depth.start(np.zeros(1, dtype=np.int64), batch) if start else self._past_depth.push(batch)

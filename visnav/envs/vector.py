@@ -20,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.nav_env import make_source, observation_space, step_info
+from visnav.envs.objects import nearest_objects
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import route_points
 from visnav.envs.scenario_source import report_outcome
@@ -172,6 +173,8 @@ class VisNavVectorEnv(VectorEnv):
         obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[sel].copy()}
         if "route" in self._keys:
             obs["route"] = route_points(self.sim, sel)
+        if "objects" in self._keys:
+            obs["objects"] = nearest_objects(self.sim, sel)
         if self._past_depth is not None:
             obs[PAST_DEPTH_KEY] = self._past_depth.start(sel, depth) if start else self._past_depth.push(depth)
         return {k: obs[k] for k in self._keys}

@@ -1,0 +1,157 @@
+"""How well can a policy fit the planner's labels? An offline diagnostic for the imitation warm start.
+
+Two steps:
+
+``collect``: a trained checkpoint drives the suite (greedy, with the planner's action executed
+instead at a rate ``--mix``, as in the DAgger warm start) and every visited state is stored with
+the planner's per-action costs: ``--train-steps`` decisions of 16 envs on the training split and
+``--test-steps`` on the test split, into one ``.npz``.
+
+``fit``: a fresh policy (any registered encoder) learns the soft targets of the training-split
+states offline (the recipe's loss, temperature and optimiser); every quarter of ``--updates`` it
+reports, on the first 4,000 fitted states, on the last 4,000 training-split states (held out) and
+on the test-split states: the KL divergence to the targets, agreement with the planner's choice,
+the share of greedy choices within 0.1 cost units of the cheapest ("near") and above 250 where the
+cheapest is below 100 ("fatal"). ``--checkpoint`` instead scores a trained policy on the same
+data (no fitting).
+
+Example::
+
+    python benchmarks/imitation_fit.py collect runs/pretrained_s2 --out /tmp/labels.npz
+    python benchmarks/imitation_fit.py fit /tmp/labels.npz --encoder paper_cnn --updates 3000
+    python benchmarks/imitation_fit.py fit /tmp/labels.npz --checkpoint runs/pretrained_s2
+
+The figures in docs/training.md ("What limits the imitation") come from these commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from visnav.algos.envs import make_vector_env
+from visnav.algos.imitation import ExpertLabeller, imitation_loss, soft_targets
+from visnav.algos.torch_base import load_policy, make_policy, obs_tensor
+
+KEYS = ("rgb", "depth", "state", "route")
+N_ENVS = 16
+HELD_OUT = 4000
+
+
+def collect(checkpoint: str, out: str, train_steps: int, test_steps: int, mix: float, temperature: float,
+            seed: int) -> None:
+    """Drives ``checkpoint`` on both splits and saves states with the planner's action costs."""
+    policy, meta = load_policy(checkpoint)
+    env_kwargs = dict(meta["config"]["env_kwargs"])
+    rng = np.random.default_rng(seed)
+    data: dict[str, np.ndarray] = {}
+    for split, steps, env_seed in (("train", train_steps, seed), ("test", test_steps, seed + 1)):
+        envs = make_vector_env("VisNav-Suite-v0", N_ENVS, {**env_kwargs, "split": split})
+        labeller = ExpertLabeller(envs, temperature)
+        obs, _ = envs.reset(seed=env_seed)
+        states: dict[str, list[np.ndarray]] = {k: [] for k in KEYS}
+        costs = []
+        start = time.perf_counter()
+        for _ in range(steps):
+            with torch.no_grad():
+                action = policy(obs_tensor(obs))[0].argmax(1).numpy()
+            label, _ = labeller()
+            for k in KEYS:
+                states[k].append(obs[k].copy())
+            costs.append(labeller.costs.copy())
+            obs, *_ = envs.step(np.where(rng.random(N_ENVS) < mix, label, action))
+        envs.close()
+        print(f"{split}: {steps * N_ENVS} states in {time.perf_counter() - start:.0f} s", flush=True)
+        data.update({f"{split}/{k}": np.concatenate(v) for k, v in states.items()})
+        data[f"{split}/costs"] = np.concatenate(costs)
+    np.savez(out, **data)
+
+
+def scores(policy: torch.nn.Module, obs: dict[str, np.ndarray], costs: np.ndarray, temperature: float) -> dict:
+    """KL to the soft targets, agreement, near and fatal shares of ``policy``'s greedy choices."""
+    with torch.no_grad():
+        logits = torch.cat([policy({k: torch.from_numpy(v[i:i + 512]) for k, v in obs.items()})[0]
+                            for i in range(0, len(costs), 512)])
+    targets = torch.from_numpy(soft_targets(costs, temperature))
+    kl = (targets * (targets.clamp_min(1e-12).log() - torch.log_softmax(logits, 1))).sum(1).mean().item()
+    greedy = logits.argmax(1).numpy()
+    chosen = costs[np.arange(len(greedy)), greedy]
+    best = costs.min(1)
+    return {"kl": round(kl, 3), "agree": round(float((greedy == costs.argmin(1)).mean()), 3),
+            "near": round(float((chosen - best < 0.1).mean()), 3),
+            "fatal": round(float(((chosen > 250) & (best < 100)).mean()), 4)}
+
+
+def fit(data_path: str, encoder: str, updates: int, lr: float, batch: int, temperature: float, seed: int,
+        checkpoint: str | None) -> None:
+    """Fits a fresh policy to the training-split targets (or scores ``checkpoint``), printing held-out scores."""
+    torch.set_num_threads(1)
+    data = np.load(data_path)
+    train = {k: data[f"train/{k}"] for k in KEYS}
+    test = {k: data[f"test/{k}"] for k in KEYS}
+    train_costs, test_costs = data["train/costs"], data["test/costs"]
+    n_fit = len(train_costs) - HELD_OUT
+
+    def part(obs: dict[str, np.ndarray], sl: slice) -> dict[str, np.ndarray]:
+        return {k: v[sl] for k, v in obs.items()}
+
+    def report(label: str) -> None:
+        print(label, "fit", scores(policy, part(train, slice(0, HELD_OUT)), train_costs[:HELD_OUT], temperature),
+              "held-out", scores(policy, part(train, slice(n_fit, None)), train_costs[n_fit:], temperature),
+              "test", scores(policy, test, test_costs, temperature), flush=True)
+
+    if checkpoint is not None:
+        policy = load_policy(checkpoint)[0]
+        report(checkpoint)
+        return
+    torch.manual_seed(seed)
+    envs = make_vector_env("VisNav-Suite-v0", 1, {"split": "train", "observation_keys": list(KEYS)})
+    policy = make_policy(envs.single_observation_space, envs.single_action_space, encoder, channels_last=True)
+    envs.close()
+    optimizer = torch.optim.Adam(policy.parameters(), lr=lr, eps=1e-5)
+    rng = np.random.default_rng(seed)
+    start = time.perf_counter()
+    for update in range(1, updates + 1):
+        idx = rng.integers(0, n_fit, batch)
+        logits = policy({k: torch.from_numpy(v[idx]) for k, v in train.items()})[0]
+        loss = imitation_loss(logits, torch.from_numpy(soft_targets(train_costs[idx], temperature)))
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
+        optimizer.step()
+        if update % max(1, updates // 4) == 0:
+            report(f"{encoder} update {update} ({time.perf_counter() - start:.0f} s)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("collect", help="drive a checkpoint and store planner-labelled states")
+    c.add_argument("checkpoint", help="checkpoint file or run folder of an improved-reinforce run")
+    c.add_argument("--out", required=True, help="output .npz")
+    c.add_argument("--train-steps", type=int, default=2500, help="decisions of 16 envs on the training split")
+    c.add_argument("--test-steps", type=int, default=700, help="decisions of 16 envs on the test split")
+    c.add_argument("--mix", type=float, default=0.3, help="share of decisions where the planner's action is executed")
+    c.add_argument("--temperature", type=float, default=0.15, help="soft-target temperature (cost units)")
+    c.add_argument("--seed", type=int, default=123, help="env and mixing seed")
+    f = sub.add_parser("fit", help="fit a fresh policy offline (or score a checkpoint) on collected states")
+    f.add_argument("data", help="the .npz written by collect")
+    f.add_argument("--encoder", default="paper_cnn", help="registered image encoder of the fresh policy")
+    f.add_argument("--updates", type=int, default=3000, help="Adam updates")
+    f.add_argument("--lr", type=float, default=5e-4, help="Adam learning rate")
+    f.add_argument("--batch", type=int, default=128, help="minibatch size")
+    f.add_argument("--temperature", type=float, default=0.15, help="soft-target temperature (cost units)")
+    f.add_argument("--seed", type=int, default=0, help="initialisation and sampling seed")
+    f.add_argument("--checkpoint", help="score this trained policy instead of fitting one")
+    args = parser.parse_args()
+    if args.command == "collect":
+        collect(args.checkpoint, args.out, args.train_steps, args.test_steps, args.mix, args.temperature, args.seed)
+    else:
+        fit(args.data, args.encoder, args.updates, args.lr, args.batch, args.temperature, args.seed, args.checkpoint)
+
+
+if __name__ == "__main__":
+    main()
