@@ -2,7 +2,8 @@
 #   visnav train --algo improved-reinforce --config configs/pretrained.yaml --seed 1 --out runs/pretrained_s1
 # improved-reinforce on the scenario suite's training split (800 instances, out of distribution to the test
 # split), with a planner-labelled DAgger warm start (imitation_*) and then the paper's actor-critic update
-# anchored by a replayed imitation term. Deviations from the paper are listed in docs/training.md.
+# anchored by a replayed imitation term; replayed states get photometric jitter.
+# Deviations from the paper are listed in docs/training.md.
 env_id: VisNav-Suite-v0
 # 64x64 RGB-D + state, plus the route look-ahead points (visnav.envs.route)
 env_kwargs: {split: train, observation_keys: [rgb, depth, state, route]}
@@ -21,6 +22,10 @@ imitation_updates: 4
 imitation_batch_size: 128
 imitation_buffer: 100000
 finetune_imitation_coef: 1.0
+# photometric jitter of every replayed imitation minibatch: brightness exp(U(-0.6, 0.6)), contrast and
+# colour balance per sample, and 15 % of its colour images replaced by flat grey (RAD-style augmentation)
+imitation_augment: 0.6
+imitation_rgb_dropout: 0.15
 # greedy evaluation on all 200 test-split scenarios (eval/success_rate = NSR / 100, eval/train_wall_s)
 eval_every: 100000
 eval_episodes: 200
