@@ -38,6 +38,22 @@ def test_evaluate_checkpoint_json(checkpoint, capsys):
     assert 0.0 <= out["nsr"] <= 100.0 and out["value_rmse"] is not None
 
 
+def test_evaluate_uses_the_asked_torch_threads_and_rejects_zero(checkpoint, capsys):
+    import torch
+
+    before = torch.get_num_threads()
+    try:
+        assert main(["evaluate", "--checkpoint", str(checkpoint), "--suite", "sim", "--episodes", "1", "--json",
+                     "--threads", "1"]) == 0
+        assert torch.get_num_threads() == 1
+        capsys.readouterr()
+        assert main(["evaluate", "--checkpoint", str(checkpoint), "--suite", "sim", "--threads", "0"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--threads" in err[0]
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_truncated_checkpoint_is_one_line_exit_2(checkpoint, tmp_path, capsys):
     src = sorted((checkpoint / "checkpoints").glob("*.safetensors"))[-1]
     bad_dir = tmp_path / "bad" / "checkpoints"

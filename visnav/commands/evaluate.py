@@ -15,6 +15,11 @@ def _run(args: argparse.Namespace) -> None:
     from visnav.eval.runner import evaluate
     from visnav.sim.suite import SUITE_NAMES, get_suite
 
+    if args.threads < 1:
+        raise CLIError(f"--threads must be at least 1, got {args.threads}")
+    import torch
+
+    torch.set_num_threads(args.threads)
     suite = args.suite.partition("/")[0]
     if suite not in SUITE_NAMES:
         raise CLIError(f"unknown suite '{suite}' (known: {', '.join(SUITE_NAMES)})")
@@ -70,4 +75,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="label every step with the planner's action (decision accuracy / recall)")
     p.add_argument("--records", help="write one JSON line per episode (EpisodeTrace) to this file")
     p.add_argument("--json", action="store_true", help="print one JSON object (nsr in percent, episodes, metrics)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads for the policy (default 1: a batch-1 forward pass gains little from more, "
+                        "and with another busy process on the machine 2 threads run up to ~30x slower)")
     p.set_defaults(func=_run)
