@@ -19,6 +19,7 @@ scenarios (``visnav.algos.evaluation.Evaluator``, seed 1,000,000).
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 
 import numpy as np
@@ -58,7 +59,7 @@ def main() -> None:
     if args.members:
         rows += [(path, [p]) for path, p in zip(args.checkpoints, policies, strict=True)]
     if args.average:
-        soup, _ = load_policy(args.checkpoints[0])
+        soup = copy.deepcopy(policies[0])
         states = [p.state_dict() for p in policies]
         soup.load_state_dict({k: sum(s[k].float() for s in states) / len(states) for k in states[0]})
         rows.append(("weight average", [soup]))

@@ -22,6 +22,7 @@ import numpy as np
 
 from visnav.sim import kernels as K
 from visnav.sim import world as W
+from visnav.sim.geometry import to_frame
 
 OBJECT_SLOTS = 12
 OBJECT_FEATURES = 12
@@ -47,10 +48,10 @@ def nearest_objects(sim, indices: np.ndarray) -> np.ndarray:
         robot = sim.robot[i]
         rx, ry, ryaw = robot[K.R_X], robot[K.R_Y], robot[K.R_YAW]
         # the robot in each footprint's frame → the footprint's nearest point
+        lx, ly = to_frame(rx, ry, obs[:, W.OBS_X], obs[:, W.OBS_Y], obs[:, W.OBS_YAW])
+        lx = np.clip(lx, -obs[:, W.OBS_HL], obs[:, W.OBS_HL])
+        ly = np.clip(ly, -obs[:, W.OBS_HW], obs[:, W.OBS_HW])
         c, s = np.cos(obs[:, W.OBS_YAW]), np.sin(obs[:, W.OBS_YAW])
-        dx, dy = rx - obs[:, W.OBS_X], ry - obs[:, W.OBS_Y]
-        lx = np.clip(c * dx + s * dy, -obs[:, W.OBS_HL], obs[:, W.OBS_HL])
-        ly = np.clip(-s * dx + c * dy, -obs[:, W.OBS_HW], obs[:, W.OBS_HW])
         px, py = obs[:, W.OBS_X] + c * lx - s * ly, obs[:, W.OBS_Y] + s * lx + c * ly
         dist = np.hypot(px - rx, py - ry)
         near = np.flatnonzero(dist <= OBJECT_RANGE_M)
@@ -59,22 +60,18 @@ def nearest_objects(sim, indices: np.ndarray) -> np.ndarray:
             continue
         o, d = obs[near], dyn[near]
         slot = out[row, : near.size]
-        slot[:, 0], slot[:, 1] = _robot_frame(px[near], py[near], rx, ry, ryaw)
-        slot[:, 2], slot[:, 3] = _robot_frame(o[:, W.OBS_X], o[:, W.OBS_Y], rx, ry, ryaw)
+        slot[:, 0], slot[:, 1] = to_frame(px[near], py[near], rx, ry, ryaw)
+        slot[:, 2], slot[:, 3] = to_frame(o[:, W.OBS_X], o[:, W.OBS_Y], rx, ry, ryaw)
         slot[:, :4] /= OBJECT_SCALE_M
         rel_yaw = o[:, W.OBS_YAW] - ryaw
         slot[:, 4], slot[:, 5] = np.cos(rel_yaw), np.sin(rel_yaw)
         slot[:, 6] = o[:, W.OBS_HL] / OBJECT_SCALE_M
         slot[:, 7] = o[:, W.OBS_HW] / OBJECT_SCALE_M
-        moving = (d[:, W.DYN_MODE] != W.MODE_STATIC) & (d[:, W.DYN_WAIT] <= 0.0) & (robot[K.R_T] >= d[:, W.DYN_START_T])
+        agent = d[:, W.DYN_MODE] != W.MODE_STATIC
+        moving = agent & (d[:, W.DYN_WAIT] <= 0.0) & (robot[K.R_T] >= d[:, W.DYN_START_T])
         speed = np.where(moving, d[:, W.DYN_SPEED], 0.0) / OBJECT_SPEED_SCALE
         slot[:, 8], slot[:, 9] = speed * np.cos(rel_yaw), speed * np.sin(rel_yaw)
-        slot[:, 10] = d[:, W.DYN_MODE] != W.MODE_STATIC
+        slot[:, 10] = agent
         slot[:, 11] = 1.0
     return np.clip(out.reshape(len(indices), OBJECTS_DIM), -K.STATE_CLIP, K.STATE_CLIP)
 
-
-def _robot_frame(x: np.ndarray, y: np.ndarray, rx: float, ry: float, ryaw: float) -> tuple[np.ndarray, np.ndarray]:
-    """World points → (forward, left) offsets from the robot."""
-    c, s = np.cos(ryaw), np.sin(ryaw)
-    return c * (x - rx) + s * (y - ry), -s * (x - rx) + c * (y - ry)

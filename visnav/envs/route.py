@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from visnav.sim import kernels as K
+from visnav.sim.geometry import to_frame
 
 #: arc-length distances ahead of the robot's projection on the path, metres
 ROUTE_LOOKAHEAD_M = (1.0, 2.0, 3.0, 4.5)
@@ -36,8 +37,7 @@ def route_points(sim, indices: np.ndarray) -> np.ndarray:
         s = robot[K.R_S] + ahead
         px = np.interp(s, path[:, 3], path[:, 0])
         py = np.interp(s, path[:, 3], path[:, 1])
-        dx, dy = px - robot[K.R_X], py - robot[K.R_Y]
-        c, sn = np.cos(robot[K.R_YAW]), np.sin(robot[K.R_YAW])
-        out[row, 0::2] = (c * dx + sn * dy) / ROUTE_SCALE_M
-        out[row, 1::2] = (-sn * dx + c * dy) / ROUTE_SCALE_M
+        forward, left = to_frame(px, py, robot[K.R_X], robot[K.R_Y], robot[K.R_YAW])
+        out[row, 0::2] = forward / ROUTE_SCALE_M
+        out[row, 1::2] = left / ROUTE_SCALE_M
     return np.clip(out, -K.STATE_CLIP, K.STATE_CLIP, out=out)

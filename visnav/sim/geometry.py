@@ -201,6 +201,15 @@ def offset_polyline(path: np.ndarray, offset: float) -> np.ndarray:
     return np.stack([path[:, 0] + offset * nx, path[:, 1] + offset * ny], axis=1)
 
 
+def to_frame(x: np.ndarray, y: np.ndarray, ox: float | np.ndarray, oy: float | np.ndarray,
+             yaw: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World points ``(x, y)`` as (forward, left) offsets in the frame at ``(ox, oy)`` heading ``yaw``
+    (NumPy, broadcasting; e.g. points in the robot frame, or the robot in an obstacle's frame)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    dx, dy = x - ox, y - oy
+    return c * dx + s * dy, -s * dx + c * dy
+
+
 def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
     """Wrap an angle to [−π, π)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
