@@ -6,9 +6,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 import torch.nn.functional as F
-from stable_baselines3.common.logger import configure
 
 from visnav.algos.dqn import DoubleDQN, double_q_target
+from visnav.algos.sb3_base import silent_logger
 
 
 class _Table(torch.nn.Module):
@@ -57,7 +57,7 @@ def test_double_dqn_train_step_minimises_the_double_q_loss():
         next_q = model.q_net_target(batch.next_observations).max(dim=1, keepdim=True).values
         vanilla = F.smooth_l1_loss(chosen, batch.rewards + model.gamma * (1 - batch.dones) * next_q).item()
     assert abs(expected - vanilla) > 1e-3
-    model.set_logger(configure(None, []))
+    model.set_logger(silent_logger())
     np.random.seed(7)  # noqa: NPY002
     model.train(gradient_steps=1, batch_size=32)
     logged = model.logger.name_to_value["train/loss"]
@@ -69,6 +69,7 @@ def test_epsilon_decays_per_episode():
     model = DoubleDQN("MlpPolicy", env, buffer_size=100, learning_starts=10_000, exploration_initial_eps=1.0,
                       exploration_final_eps=0.05, epsilon_decay=0.995, seed=0, device="cpu",
                       policy_kwargs={"net_arch": [8]})
+    model.set_logger(silent_logger())
     model.learn(600)
     assert model._episode_num > 5
     assert abs(model.exploration_rate - 0.995 ** model._episode_num) < 1e-9

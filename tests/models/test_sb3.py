@@ -8,6 +8,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
+from visnav.algos.sb3_base import silent_logger
 from visnav.models import visnav_observation_space
 from visnav.models.sb3 import VisnavFeaturesExtractor
 
@@ -64,6 +65,7 @@ def test_sb3_trains_a_few_steps_with_our_encoder(algo):
         model = PPO("MultiInputPolicy", env, n_steps=32, batch_size=16, n_epochs=1, **kwargs)
     else:
         model = DQN("MultiInputPolicy", env, learning_starts=16, buffer_size=200, batch_size=16, **kwargs)
+    model.set_logger(silent_logger())
     model.learn(total_timesteps=48)
     assert isinstance(
         model.policy.features_extractor if algo == "ppo" else model.q_net.features_extractor,

@@ -176,6 +176,11 @@ def check_replay_fits(env: VectorEnv, buffer_size: int, fraction: float = 0.8) -
                           f"only {have / 1e9:.1f} GB available; lower buffer_size or the resolution")
 
 
+def silent_logger() -> Logger:
+    """An SB3 logger that writes nothing: without one, ``learn`` makes a ``/tmp/SB3-<date>`` folder per model."""
+    return Logger(folder=None, output_formats=[])
+
+
 class _ForwardToRun(KVWriter):
     """SB3 logger output that forwards ``train/*`` values to the run as ``losses/*``."""
 

@@ -51,11 +51,12 @@ def _sb3(name: str, n_envs: int, rollouts: int, threads: int) -> dict[str, Any]:
     from stable_baselines3.common.callbacks import BaseCallback
 
     from visnav.algos.envs import make_vector_env
-    from visnav.algos.sb3_base import SB3VecEnv
+    from visnav.algos.sb3_base import SB3VecEnv, silent_logger
 
     torch.set_num_threads(threads)
     env = SB3VecEnv(make_vector_env(ENV_ID, n_envs))
     model = (PPO if name == "ppo" else A2C)("MultiInputPolicy", env, seed=0, device="cpu", verbose=0)
+    model.set_logger(silent_logger())
     marks: list[tuple[int, float]] = []
 
     class Marks(BaseCallback):
