@@ -12,8 +12,9 @@ states offline (the recipe's loss, temperature and optimiser); every quarter of 
 reports, on the first 4,000 fitted states, on the last 4,000 training-split states (held out) and
 on the test-split states: the KL divergence to the targets, agreement with the planner's choice,
 the share of greedy choices within 0.1 cost units of the cheapest ("near") and above 250 where the
-cheapest is below 100 ("fatal"). ``--checkpoint`` instead scores a trained policy on the same
-data (no fitting).
+cheapest is below 100 ("fatal"), and among the states where some action costs more than 250 above the
+cheapest ("critical"), the share whose greedy choice is such an action ("critical_fatal").
+``--checkpoint`` instead scores a trained policy on the same data (no fitting).
 
 Example::
 
@@ -33,12 +34,13 @@ import numpy as np
 import torch
 
 from visnav.algos.envs import make_vector_env
-from visnav.algos.imitation import ExpertLabeller, imitation_loss, soft_targets
+from visnav.algos.imitation import ExpertLabeller, fatal_actions, imitation_loss, soft_targets
 from visnav.algos.torch_base import load_policy, make_policy, obs_tensor
 
 KEYS = ("rgb", "depth", "state", "route")
 N_ENVS = 16
 HELD_OUT = 4000
+FATAL = 250.0  # cost above the cheapest action's that marks an action fatal (a predicted collision or trap)
 
 
 def collect(checkpoint: str, out: str, train_steps: int, test_steps: int, mix: float, temperature: float,
@@ -80,13 +82,16 @@ def scores(policy: torch.nn.Module, obs: dict[str, np.ndarray], costs: np.ndarra
     greedy = logits.argmax(1).numpy()
     chosen = costs[np.arange(len(greedy)), greedy]
     best = costs.min(1)
+    fatal = fatal_actions(costs, FATAL)
+    critical = fatal.any(1)
     return {"kl": round(kl, 3), "agree": round(float((greedy == costs.argmin(1)).mean()), 3),
             "near": round(float((chosen - best < 0.1).mean()), 3),
-            "fatal": round(float(((chosen > 250) & (best < 100)).mean()), 4)}
+            "fatal": round(float(((chosen > 250) & (best < 100)).mean()), 4),
+            "critical_fatal": round(float(fatal[critical, greedy[critical]].mean()), 4)}
 
 
 def fit(data_path: str, encoder: str, updates: int, lr: float, batch: int, temperature: float, seed: int,
-        checkpoint: str | None) -> None:
+        checkpoint: str | None, fatal_coef: float) -> None:
     """Fits a fresh policy to the training-split targets (or scores ``checkpoint``), printing held-out scores."""
     torch.set_num_threads(1)
     data = np.load(data_path)
@@ -117,7 +122,8 @@ def fit(data_path: str, encoder: str, updates: int, lr: float, batch: int, tempe
     for update in range(1, updates + 1):
         idx = rng.integers(0, n_fit, batch)
         logits = policy({k: torch.from_numpy(v[idx]) for k, v in train.items()})[0]
-        loss = imitation_loss(logits, torch.from_numpy(soft_targets(train_costs[idx], temperature)))
+        loss = imitation_loss(logits, torch.from_numpy(soft_targets(train_costs[idx], temperature)),
+                              torch.from_numpy(fatal_actions(train_costs[idx], FATAL)), fatal_coef)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
@@ -145,12 +151,15 @@ def main() -> None:
     f.add_argument("--batch", type=int, default=128, help="minibatch size")
     f.add_argument("--temperature", type=float, default=0.15, help="soft-target temperature (cost units)")
     f.add_argument("--seed", type=int, default=0, help="initialisation and sampling seed")
+    f.add_argument("--fatal-coef", type=float, default=0.0,
+                   help="weight of the unlikelihood of fatal actions (the recipe's imitation_fatal_coef)")
     f.add_argument("--checkpoint", help="score this trained policy instead of fitting one")
     args = parser.parse_args()
     if args.command == "collect":
         collect(args.checkpoint, args.out, args.train_steps, args.test_steps, args.mix, args.temperature, args.seed)
     else:
-        fit(args.data, args.encoder, args.updates, args.lr, args.batch, args.temperature, args.seed, args.checkpoint)
+        fit(args.data, args.encoder, args.updates, args.lr, args.batch, args.temperature, args.seed, args.checkpoint,
+            args.fatal_coef)
 
 
 if __name__ == "__main__":

@@ -81,6 +81,15 @@ imitation_coef: 1.0
 # action over this temperature (cost units: a near-tie is ~0.05, a predicted collision ~1000), which spreads
 # near-ties and tells the actor which actions are fatal.
 imitation_temperature: 0.0
+# Weight of an unlikelihood term ``−log(1 − π(fatal))`` beside every imitation cross-entropy, where the fatal
+# actions of a state are those the planner costs more than ``imitation_fatal_margin`` above its cheapest (a
+# predicted collision or trap): the cross-entropy alone leaves real mass on a fatal action wherever it is near-
+# tied in the actor's eyes with the one safe action; 0 = none (see
+# :func:`visnav.algos.imitation.imitation_loss`).
+imitation_fatal_coef: 0.0
+# Cost above the cheapest action's that marks an action fatal for ``imitation_fatal_coef`` (cost units: a trap
+# ~300, a predicted collision ~1000, near-ties below 1).
+imitation_fatal_margin: 250.0
 # Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a function
 # of the current state alone; False = the planner exactly as it drives.
 imitation_memoryless: false

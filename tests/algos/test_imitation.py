@@ -12,6 +12,7 @@ from visnav.algos.imitation import (
     ExpertLabeller,
     LabelledBuffer,
     PhotometricJitter,
+    fatal_actions,
     imitation_loss,
     soft_targets,
     takeover_mask,
@@ -38,12 +39,22 @@ def test_buffer_overwrites_the_oldest_states_and_keeps_targets_aligned():
     buf.add(_batch([4, 5, 6, 7]), _onehot([4, 5, 6, 7]))
     assert buf.size == 5
     assert sorted(buf.targets.argmax(1).tolist()) == [3, 4, 5, 6, 7]  # 1 and 2 were overwritten
-    obs, targets = buf.sample(64, np.random.default_rng(0))
+    obs, targets, fatal = buf.sample(64, np.random.default_rng(0))
     assert obs["rgb"].dtype.is_floating_point is False and obs["rgb"].shape == (5, 3, 1, 1)
+    assert fatal.dtype == torch.bool and not fatal.any()  # added without masks: nothing marked
     # every sampled state carries its own target
     labels = targets.argmax(1).numpy()
     np.testing.assert_array_equal(obs["state"][:, 0].numpy().astype(int), labels)
     np.testing.assert_array_equal(obs["rgb"][:, 0, 0, 0].numpy().astype(int), labels)
+
+
+def test_buffer_keeps_each_states_fatal_mask_with_it():
+    buf = LabelledBuffer(4, _batch([0]), n_actions=8)
+    values = [1, 2, 3, 4, 5, 6]
+    buf.add(_batch(values), _onehot(values), np.eye(8, dtype=bool)[[(v + 1) % 8 for v in values]])
+    obs, _, fatal = buf.sample(32, np.random.default_rng(1))
+    np.testing.assert_array_equal(fatal.numpy().argmax(1), (obs["state"][:, 0].numpy().astype(int) + 1) % 8)
+    assert fatal.sum(1).eq(1).all()
 
 
 def test_buffer_rejects_zero_capacity():
@@ -69,6 +80,62 @@ def test_imitation_loss_is_cross_entropy_for_one_hot_and_soft_targets():
     soft = torch.tensor([[0.5, 0.5, 0.0], [0.2, 0.0, 0.8]])
     expected = -(soft * torch.log_softmax(logits, 1)).sum(1).mean()
     np.testing.assert_allclose(imitation_loss(logits, soft).item(), expected.item(), rtol=1e-6)
+
+
+def test_fatal_actions_are_those_far_above_the_cheapest_and_never_the_cheapest():
+    costs = np.array([[0.0, 0.05, 251.0, 1000.0, 250.0, 3.0], [900.0, 1300.0, 1000.0, 1151.0, 2000.0, 1150.0]])
+    np.testing.assert_array_equal(fatal_actions(costs, 250.0), [[False, False, True, True, False, False],
+                                                                [False, True, False, True, True, False]])
+    assert not fatal_actions(np.full((3, 6), 1000.0), 250.0).any()  # all equally bad: none stands out
+
+
+def test_unlikelihood_adds_minus_log_of_the_safe_mass():
+    logits = torch.tensor([[2.0, 0.0, -1.0], [0.5, 0.5, 3.0]])
+    soft = torch.tensor([[0.5, 0.5, 0.0], [0.2, 0.0, 0.8]])
+    fatal = torch.tensor([[False, False, True], [False, True, False]])
+    probs = torch.softmax(logits, 1)
+    safe = 1 - (probs * fatal).sum(1)
+    expected = imitation_loss(logits, soft) - 2.0 * torch.log(safe).mean()
+    np.testing.assert_allclose(imitation_loss(logits, soft, fatal, 2.0).item(), expected.item(), rtol=1e-6)
+    assert imitation_loss(logits, soft, fatal, 0.0).item() == imitation_loss(logits, soft).item()
+    # a state where the actor puts almost all its mass on the fatal action is punished hard, and the
+    # gradient moves mass off it faster than the cross-entropy alone does
+    sure = torch.tensor([[-5.0, 6.0, -5.0]], requires_grad=True)
+    target, bad = torch.tensor([[1.0, 0.0, 0.0]]), torch.tensor([[False, True, False]])
+    assert imitation_loss(sure, target, bad, 1.0).item() > imitation_loss(sure, target).item() + 10
+    grad_ce = torch.autograd.grad(imitation_loss(sure, target), sure)[0]
+    grad_ul = torch.autograd.grad(imitation_loss(sure, target, bad, 1.0), sure)[0]
+    assert grad_ul[0, 1] > 1.5 * grad_ce[0, 1] > 0
+
+
+def test_training_applies_the_unlikelihood_to_the_planners_fatal_actions(tmp_path, monkeypatch):
+    import visnav.algos.improved_reinforce as ir
+
+    calls = []
+    original = ir.imitation_loss
+
+    def spy(logits, targets, fatal=None, fatal_coef=0.0):
+        calls.append((fatal_coef, fatal.shape, bool(fatal.all(1).any()), bool((targets[fatal] < 1e-6).all()),
+                      int(fatal.sum())))
+        return original(logits, targets, fatal, fatal_coef)
+
+    monkeypatch.setattr(ir, "imitation_loss", spy)
+    train("improved-reinforce", tmp_path / "run", env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=480,
+          num_envs=8, imitation_steps=400, imitation_updates=1, imitation_batch_size=32, imitation_temperature=0.15,
+          imitation_fatal_coef=0.5, finetune_imitation_coef=1.0, eval_every=0, eval_episodes=2, seed=0,
+          progress=False, checkpoint_every=0)
+    # 12 updates: 10 imitating (rollout + 1 replayed batch), 2 fine-tuning (1 replayed batch)
+    assert len(calls) == 10 * 2 + 2
+    assert all(coef == 0.5 and shape[1] == 6 and not all_fatal and zero_target
+               for coef, shape, all_fatal, zero_target, _ in calls)
+    assert sum(c[-1] for c in calls) > 0  # hard turns off the curve's road are fatal: masks are not all empty
+
+
+def test_fatal_settings_are_checked():
+    with pytest.raises(ConfigError, match="imitation_fatal_coef"):
+        train("improved-reinforce", "/nonexistent/never", imitation_fatal_coef=-1.0)
+    with pytest.raises(ConfigError, match="imitation_fatal_margin"):
+        train("improved-reinforce", "/nonexistent/never", imitation_fatal_margin=0.0)
 
 
 def test_labeller_matches_a_planner_driving_the_same_instance():

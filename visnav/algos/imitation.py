@@ -106,23 +106,28 @@ class LabelledBuffer:
         self.capacity = capacity
         self.obs = {k: np.empty((capacity, *v.shape[1:]), dtype=v.dtype) for k, v in example.items()}
         self.targets = np.empty((capacity, n_actions), dtype=np.float32)
+        self.fatal = np.zeros((capacity, n_actions), dtype=bool)
         self.size = 0
         self._next = 0
 
-    def add(self, obs: dict[str, np.ndarray], targets: np.ndarray) -> None:
-        """Appends a batch of states and their (N, A) target distributions."""
+    def add(self, obs: dict[str, np.ndarray], targets: np.ndarray, fatal: np.ndarray | None = None) -> None:
+        """Appends a batch of states, their (N, A) target distributions and (N, A) bool fatal actions
+        (:func:`fatal_actions`; None = none marked)."""
         n = len(targets)
         idx = (self._next + np.arange(n)) % self.capacity
         for k, v in obs.items():
             self.obs[k][idx] = v
         self.targets[idx] = targets
+        self.fatal[idx] = False if fatal is None else fatal
         self._next = int((self._next + n) % self.capacity)
         self.size = min(self.capacity, self.size + n)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
-        """A uniform minibatch ``(obs tensors, target tensor)``."""
+    def sample(self, batch_size: int,
+               rng: np.random.Generator) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:
+        """A uniform minibatch ``(obs tensors, target tensor, fatal-action mask)``."""
         idx = rng.integers(0, self.size, size=min(batch_size, self.size))
-        return ({k: torch.from_numpy(v[idx]) for k, v in self.obs.items()}, torch.from_numpy(self.targets[idx]))
+        return ({k: torch.from_numpy(v[idx]) for k, v in self.obs.items()}, torch.from_numpy(self.targets[idx]),
+                torch.from_numpy(self.fatal[idx]))
 
 
 class PhotometricJitter:
@@ -174,6 +179,25 @@ class PhotometricJitter:
         return {**obs, "rgb": x.round_().clamp_(0, 255).to(torch.uint8)}
 
 
-def imitation_loss(logits: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
-    """Mean cross-entropy of the policy's logits to (N, A) target distributions (one-hot: the expert's actions)."""
-    return -(targets * torch.log_softmax(logits, dim=1)).sum(dim=1).mean()
+def fatal_actions(costs: np.ndarray, margin: float) -> np.ndarray:
+    """(N, A) bool: the actions whose planner cost exceeds the row's cheapest by more than ``margin``
+    (with the planner's costs, a predicted collision or trap; the cheapest action is never fatal)."""
+    return costs - costs.min(axis=1, keepdims=True) > margin
+
+
+def imitation_loss(logits: torch.Tensor, targets: torch.Tensor, fatal: torch.Tensor | None = None,
+                   fatal_coef: float = 0.0) -> torch.Tensor:
+    """Mean cross-entropy of the policy's logits to (N, A) target distributions (one-hot: the expert's actions),
+    plus ``fatal_coef`` times the unlikelihood ``−log(1 − π(fatal))`` of the (N, A) bool ``fatal`` actions.
+
+    The cross-entropy pushes an action's probability down only by as much as it exceeds its (near-zero)
+    target, which in a state with one safe action among several near-tied fatal ones leaves real mass on
+    the fatal ones; the unlikelihood term (Welleck et al. 2020) grows without bound as that mass nears 1.
+    Every row must keep at least one action that is not fatal (:func:`fatal_actions` guarantees it).
+    """
+    log_probs = torch.log_softmax(logits, dim=1)
+    loss = -(targets * log_probs).sum(dim=1).mean()
+    if fatal is not None and fatal_coef > 0:
+        log_safe = torch.logsumexp(log_probs.masked_fill(fatal, float("-inf")), dim=1)  # log(1 − π(fatal))
+        loss = loss - fatal_coef * log_safe.mean()
+    return loss

@@ -35,7 +35,14 @@ import torch
 
 from visnav.algos.config import CommonConfig
 from visnav.algos.envs import final_observations, finished_episodes, make_vector_env
-from visnav.algos.imitation import ExpertLabeller, LabelledBuffer, PhotometricJitter, imitation_loss, takeover_mask
+from visnav.algos.imitation import (
+    ExpertLabeller,
+    LabelledBuffer,
+    PhotometricJitter,
+    fatal_actions,
+    imitation_loss,
+    takeover_mask,
+)
 from visnav.algos.run import Run
 from visnav.algos.torch_base import adam, greedy, linear, make_policy, obs_tensor, pack, unpack
 from visnav.config import ConfigError
@@ -88,6 +95,15 @@ class Config(CommonConfig):
     """Imitation targets: 0 = the planner's action (one-hot); > 0 = softmax of minus the planner's cost of each
     first action over this temperature (cost units: a near-tie is ~0.05, a predicted collision ~1000), which
     spreads near-ties and tells the actor which actions are fatal."""
+    imitation_fatal_coef: float = 0.0
+    """Weight of an unlikelihood term ``−log(1 − π(fatal))`` beside every imitation cross-entropy, where the fatal
+    actions of a state are those the planner costs more than ``imitation_fatal_margin`` above its cheapest (a
+    predicted collision or trap): the cross-entropy alone leaves real mass on a fatal action wherever it is
+    near-tied in the actor's eyes with the one safe action; 0 = none (see
+    :func:`visnav.algos.imitation.imitation_loss`)."""
+    imitation_fatal_margin: float = 250.0
+    """Cost above the cheapest action's that marks an action fatal for ``imitation_fatal_coef`` (cost units: a
+    trap ~300, a predicted collision ~1000, near-ties below 1)."""
     imitation_memoryless: bool = False
     """Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a
     function of the current state alone; False = the planner exactly as it drives."""
@@ -134,6 +150,8 @@ class Config(CommonConfig):
             raise ConfigError("expert_mix_start: must be in [0, 1]")
         if self.finetune_imitation_coef < 0:
             raise ConfigError("finetune_imitation_coef: must not be negative")
+        if self.imitation_fatal_coef < 0 or self.imitation_fatal_margin <= 0:
+            raise ConfigError("imitation_fatal_coef: must not be negative; imitation_fatal_margin: must be positive")
         if self.imitation_temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
         if self.imitation_first_hold < 1:
@@ -194,7 +212,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             group["lr"] = lr
         imitating = labeller is not None and step < cfg.imitation_steps
         beta = linear(cfg.expert_mix_start, 0.0, 1.0, step / cfg.imitation_steps) if imitating else 0.0
-        logps, values, entropies, rewards, dones, all_logits, labels, targets = [], [], [], [], [], [], [], []
+        logps, values, entropies, rewards, dones = [], [], [], [], []
+        all_logits, labels, targets, fatal = [], [], [], []
         takeovers = 0
         for _ in range(cfg.n_steps):
             logits, value = policy(obs_tensor(obs))
@@ -205,8 +224,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 action = torch.where(explore, torch.from_numpy(rng.integers(0, n_actions, cfg.num_envs)), action)
             if imitating:
                 label, target = labeller()
+                fatal_now = fatal_actions(labeller.costs, cfg.imitation_fatal_margin)
                 if buffer is not None:
-                    buffer.add(obs, target)
+                    buffer.add(obs, target, fatal_now)
                 mixed = rng.random(cfg.num_envs) < beta
                 takeover = takeover_mask(labeller.costs, action.numpy(), cfg.takeover_margin) & ~mixed
                 takeovers += int(takeover.sum())
@@ -215,6 +235,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 all_logits.append(logits)
                 labels.append(label)
                 targets.append(torch.from_numpy(target))
+                fatal.append(torch.from_numpy(fatal_now))
             obs, reward, terminated, truncated, info = envs.step(action.numpy())
             reward = torch.as_tensor(reward, dtype=torch.float32) * cfg.reward_scale
             cut = np.flatnonzero(truncated & ~terminated)
@@ -243,14 +264,16 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         value_loss = 0.5 * (target - values_t).pow(2).mean()
         entropy = torch.stack(entropies).mean()
         if imitating:  # warm start: the actor imitates the planner; the critic learns as usual
-            bc_loss = imitation_loss(torch.cat(all_logits), torch.cat(targets))
+            bc_loss = imitation_loss(torch.cat(all_logits), torch.cat(targets), torch.cat(fatal),
+                                     cfg.imitation_fatal_coef)
             policy_loss = cfg.imitation_coef * bc_loss
         else:
             policy_loss = -(adv * torch.stack(logps)).mean()
         loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
         if not imitating and buffer is not None and cfg.finetune_imitation_coef > 0:
-            replay_obs, replay_targets = buffer.sample(cfg.imitation_batch_size, rng)
-            bc_loss = imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets)
+            replay_obs, replay_targets, replay_fatal = buffer.sample(cfg.imitation_batch_size, rng)
+            bc_loss = imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets, replay_fatal,
+                                     cfg.imitation_fatal_coef)
             loss = loss + cfg.finetune_imitation_coef * bc_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -258,8 +281,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         optimizer.step()
         if imitating and buffer is not None:
             for _ in range(cfg.imitation_updates):
-                replay_obs, replay_targets = buffer.sample(cfg.imitation_batch_size, rng)
-                replay_loss = cfg.imitation_coef * imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets)
+                replay_obs, replay_targets, replay_fatal = buffer.sample(cfg.imitation_batch_size, rng)
+                replay_loss = cfg.imitation_coef * imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets,
+                                                                  replay_fatal, cfg.imitation_fatal_coef)
                 optimizer.zero_grad(set_to_none=True)
                 replay_loss.backward()
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
