@@ -3,9 +3,9 @@
 env_id: VisNav-Suite-v0
 env_kwargs: {split: train, observation_keys: [rgb, depth, state, route]}
 encoder: paper_cnn
-total_steps: 300000
+total_steps: 500000
 num_envs: 16
 seed: 1
-eval_every: 60000
+eval_every: 100000
 eval_episodes: 200
 checkpoint_every: 20000
