@@ -8,7 +8,11 @@ training wall-clock without evaluations) and writes:
 * ``navigation_runs.md`` / ``.csv``: one row per run (SPEC §6 metrics, training wall-clock, the
   step and wall-clock of the first evaluation at ≥ 90 % success);
 * ``navigation_summary.md`` / ``.csv``: per algorithm, seeds as the unit (mean NSR with a
-  t-interval and the stratified-bootstrap interval of :mod:`visnav.eval.statistics`);
+  t-interval and the stratified-bootstrap interval of :mod:`visnav.eval.statistics`, the IQM with
+  its interval);
+* ``navigation_tests.md`` / ``.csv`` (two or more algorithms of at least two seeds each): the SPEC §6
+  tests on the seeds' NSR — one-way ANOVA, Tukey HSD for every pair and the probability of
+  improvement with its bootstrap interval;
 * ``navigation_curves.png``: test-split success against training wall-clock;
 * ``records/<run>.jsonl``.
 
@@ -31,7 +35,13 @@ from scipy import stats
 
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import read_jsonl
-from visnav.eval.statistics import aggregate_interval
+from visnav.eval.statistics import (
+    aggregate_interval,
+    iqm_interval,
+    one_way_anova,
+    probability_of_improvement,
+    tukey_hsd,
+)
 from visnav.eval.tables import write_table
 from visnav.reproduce.stages import agent_factory, evaluate_to_jsonl
 
@@ -88,8 +98,39 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         out.append({"algo": algo, "seeds": n, "nsr_mean": float(nsr.mean()), "nsr_t95_low": nsr.mean() - half,
                     "nsr_t95_high": nsr.mean() + half, "nsr_boot95_low": boot.ci_low, "nsr_boot95_high": boot.ci_high,
                     "nsr_min": float(nsr.min()), "nsr_max": float(nsr.max()),
+                    **{f"nsr_iqm{k}": v for k, v in zip(("", "_boot95_low", "_boot95_high"), iqm(nsr), strict=True)},
                     "seeds_reaching_90": int(sum(np.isfinite(reached))),
                     "first_90_min_mean": float(np.nanmean(reached)) if np.isfinite(reached).any() else float("nan")})
+    return out
+
+
+def iqm(nsr: np.ndarray) -> tuple[float, float, float]:
+    """IQM of the seeds' NSR with its stratified-bootstrap 95 % interval."""
+    est = iqm_interval(nsr[:, None])
+    return est.estimate, est.ci_low, est.ci_high
+
+
+def compare(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """SPEC §6 tests between algorithms on the seeds' NSR: one row for the ANOVA, one per pair (Tukey HSD and
+    the probability that the first algorithm of the pair beats the second); empty with fewer than two
+    algorithms of at least two seeds."""
+    groups = {a: np.array([r["nsr"] for r in rows if r["algo"] == a]) for a in sorted({r["algo"] for r in rows})}
+    groups = {a: v for a, v in groups.items() if len(v) >= 2}
+    if len(groups) < 2:
+        return []
+    anova = one_way_anova(groups)
+    out = [{"test": "one-way ANOVA", "pair": " / ".join(groups), "statistic": anova.f_statistic,
+            "p_value": anova.p_value, "estimate": anova.eta_squared, "ci_low": float("nan"), "ci_high": float("nan"),
+            "note": f"F({anova.df_between}, {anova.df_within}); estimate = eta squared"}]
+    for pair in tukey_hsd(groups).to_dict("records"):  # mean_diff = mean2 − mean1: reported as mean1 − mean2
+        first, second = pair["group1"], pair["group2"]
+        poi = probability_of_improvement(groups[first], groups[second])
+        out.append({"test": "Tukey HSD", "pair": f"{first} − {second}", "statistic": float("nan"),
+                    "p_value": pair["p_adj"], "estimate": -pair["mean_diff"], "ci_low": -pair["ci_high"],
+                    "ci_high": -pair["ci_low"], "note": "NSR points, family-wise 95 % interval"})
+        out.append({"test": "probability of improvement", "pair": f"P({first} > {second})",
+                    "statistic": float("nan"), "p_value": float("nan"), "estimate": poi.estimate,
+                    "ci_low": poi.ci_low, "ci_high": poi.ci_high, "note": "stratified bootstrap, 95 %"})
     return out
 
 
@@ -129,9 +170,14 @@ def main() -> None:
     rows = [evaluate_run(run, out) for run in runs]
     write_table(rows, out / "navigation_runs", title="Final checkpoints, sim suite test split (200 scenarios)")
     write_table(summarise(rows), out / "navigation_summary", title="Per algorithm, seeds as the unit")
+    tests = compare(rows)
+    if tests:
+        write_table(tests, out / "navigation_tests", title="Tests between algorithms on the seeds' NSR")
     plot(runs, out / "navigation_curves.png")
     print((out / "navigation_runs.md").read_text())
     print((out / "navigation_summary.md").read_text())
+    if tests:
+        print((out / "navigation_tests.md").read_text())
 
 
 if __name__ == "__main__":
