@@ -37,6 +37,7 @@ from visnav.envs.scenario_source import Instance
 from visnav.envs.suite_source import SuiteSource, suite_env_kwargs
 from visnav.eval.records import EpisodeTrace, TraceRecorder
 from visnav.sim import world as W
+from visnav.sim.geometry import to_frame
 from visnav.sim.suite import SuiteInstance, get_suite
 
 STATIC_COLLISIONS = {"box", "cone", "barrier", "wall", "parked_vehicle", "tunnel"}
@@ -84,11 +85,7 @@ def moving_obstacle_in_corridor(env: VisNavEnv, sensor_range: float) -> bool:
     moving = (sim.worlds.dynamics[0, :n, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] > 0)
     if not moving.any():
         return False
-    x, y, yaw = sim.robot[0, 0], sim.robot[0, 1], sim.robot[0, 2]
-    dx = obs[moving, W.OBS_X] - x
-    dy = obs[moving, W.OBS_Y] - y
-    ahead = dx * math.cos(yaw) + dy * math.sin(yaw)
-    side = -dx * math.sin(yaw) + dy * math.cos(yaw)
+    ahead, side = to_frame(obs[moving, W.OBS_X], obs[moving, W.OBS_Y], *sim.robot[0, :3])
     half = obs[moving, W.OBS_HW] + CORRIDOR_MARGIN
     return bool(np.any((ahead > 0) & (ahead < sensor_range) & (np.abs(side) < half)))
 
