@@ -86,7 +86,7 @@ def scores(policy: torch.nn.Module, obs: dict[str, np.ndarray], costs: np.ndarra
     critical = fatal.any(1)
     return {"kl": round(kl, 3), "agree": round(float((greedy == costs.argmin(1)).mean()), 3),
             "near": round(float((chosen - best < 0.1).mean()), 3),
-            "fatal": round(float(((chosen > 250) & (best < 100)).mean()), 4),
+            "fatal": round(float(((chosen > FATAL) & (best < 100)).mean()), 4),
             "critical_fatal": round(float(fatal[critical, greedy[critical]].mean()), 4)}
 
 

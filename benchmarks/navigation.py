@@ -35,13 +35,7 @@ from scipy import stats
 
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import read_jsonl
-from visnav.eval.statistics import (
-    aggregate_interval,
-    iqm_interval,
-    one_way_anova,
-    probability_of_improvement,
-    tukey_hsd,
-)
+from visnav.eval.statistics import aggregate_interval, one_way_anova, probability_of_improvement, tukey_hsd
 from visnav.eval.tables import write_table
 from visnav.reproduce.stages import agent_factory, evaluate_to_jsonl
 
@@ -94,20 +88,15 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         n = len(nsr)
         half = stats.t.ppf(0.975, n - 1) * nsr.std(ddof=1) / np.sqrt(n) if n > 1 else float("nan")
         boot = aggregate_interval(nsr[:, None], aggregate="mean")
+        iqm = aggregate_interval(nsr[:, None], aggregate="iqm")
         reached = [r["first_90_min"] for r in rows if r["algo"] == algo]
         out.append({"algo": algo, "seeds": n, "nsr_mean": float(nsr.mean()), "nsr_t95_low": nsr.mean() - half,
                     "nsr_t95_high": nsr.mean() + half, "nsr_boot95_low": boot.ci_low, "nsr_boot95_high": boot.ci_high,
                     "nsr_min": float(nsr.min()), "nsr_max": float(nsr.max()),
-                    **{f"nsr_iqm{k}": v for k, v in zip(("", "_boot95_low", "_boot95_high"), iqm(nsr), strict=True)},
+                    "nsr_iqm": iqm.estimate, "nsr_iqm_boot95_low": iqm.ci_low, "nsr_iqm_boot95_high": iqm.ci_high,
                     "seeds_reaching_90": int(sum(np.isfinite(reached))),
                     "first_90_min_mean": float(np.nanmean(reached)) if np.isfinite(reached).any() else float("nan")})
     return out
-
-
-def iqm(nsr: np.ndarray) -> tuple[float, float, float]:
-    """IQM of the seeds' NSR with its stratified-bootstrap 95 % interval."""
-    est = iqm_interval(nsr[:, None])
-    return est.estimate, est.ci_low, est.ci_high
 
 
 def compare(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
