@@ -101,6 +101,10 @@ imitation_first_hold: 2
 # DAgger β at the start: probability that the planner's action is executed instead of the policy's; falls
 # linearly to 0 over the imitation phase.
 expert_mix_start: 0.5
+# During the warm start the learner drives its arg-max action (ε-greedy still applies) instead of a sample of
+# its softmax, so the labelled states are those of the greedy policy that is evaluated and shipped; False =
+# sample, as the policy-gradient update needs (the warm start imitates, so it does not).
+imitation_greedy_rollout: false
 # During the warm start, where the planner's cost of the action about to be executed exceeds the cheapest
 # action's by more than this (cost units: a trap ~300, a predicted collision ~1000), the planner's action is
 # executed instead — an expert intervention as in HG-DAgger (Kelly et al. 2019), which keeps the learner's

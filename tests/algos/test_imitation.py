@@ -298,3 +298,47 @@ def test_warm_start_drives_with_the_planner_and_imitates_it(tmp_path):
     assert np.mean(imitation[-3:]) < 0.9 * imitation[0]  # labels on curves stay partly ambiguous (docs)
     mix = [v for _, v in metric(out, "charts/expert_mix")]
     assert mix[0] > 0.9 and mix[-1] < 0.2  # β falls from 1 over the phase
+
+
+@pytest.mark.parametrize("greedy_rollout", [True, False])
+def test_greedy_rollout_drives_the_arg_max_during_the_warm_start_only(tmp_path, monkeypatch, greedy_rollout):
+    import visnav.algos.improved_reinforce as ir
+
+    policies, seen = [], []
+    make_policy, make_envs = ir.make_policy, ir.make_vector_env
+
+    def policy_spy(*args, **kwargs):
+        policies.append(make_policy(*args, **kwargs))
+        return policies[-1]
+
+    def envs_spy(*args, **kwargs):
+        envs = make_envs(*args, **kwargs)
+        reset, step, last = envs.reset, envs.step, {}
+
+        def tracked_reset(**kw):
+            last["obs"], info = reset(**kw)
+            return last["obs"], info
+
+        def tracked_step(action):
+            with torch.no_grad():
+                arg_max = policies[0](ir.obs_tensor(last["obs"]))[0].argmax(1).numpy()
+            seen.append(np.array_equal(action, arg_max))
+            last["obs"], *rest = step(action)
+            return (last["obs"], *rest)
+
+        envs.reset, envs.step = tracked_reset, tracked_step
+        return envs
+
+    monkeypatch.setattr(ir, "make_policy", policy_spy)
+    monkeypatch.setattr(ir, "make_vector_env", envs_spy)
+    # β = 0 and ε = 0: the executed action is the learner's own; 30 rollout steps imitating, 10 fine-tuning
+    train("improved-reinforce", tmp_path / "run", env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=320,
+          num_envs=8, imitation_steps=240, imitation_updates=0, expert_mix_start=0.0, epsilon_start=0.0,
+          epsilon_end=0.0, imitation_temperature=0.15, imitation_greedy_rollout=greedy_rollout, eval_every=0,
+          eval_episodes=2, seed=0, progress=False, checkpoint_every=0)
+    assert len(seen) == 40
+    if greedy_rollout:
+        assert all(seen[:30])
+    else:  # samples of an untrained actor's near-uniform softmax over 6 actions rarely match all 8 arg-maxes
+        assert not any(seen[:30])
+    assert not all(seen[30:])  # the policy-gradient fine-tune samples

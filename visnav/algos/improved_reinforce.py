@@ -115,6 +115,10 @@ class Config(CommonConfig):
     expert_mix_start: float = 0.5
     """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
     falls linearly to 0 over the imitation phase."""
+    imitation_greedy_rollout: bool = False
+    """During the warm start the learner drives its arg-max action (ε-greedy still applies) instead of a sample
+    of its softmax, so the labelled states are those of the greedy policy that is evaluated and shipped; False =
+    sample, as the policy-gradient update needs (the warm start imitates, so it does not)."""
     takeover_margin: float = 0.0
     """During the warm start, where the planner's cost of the action about to be executed exceeds the cheapest
     action's by more than this (cost units: a trap ~300, a predicted collision ~1000), the planner's action is
@@ -218,7 +222,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         for _ in range(cfg.n_steps):
             logits, value = policy(obs_tensor(obs))
             dist = torch.distributions.Categorical(logits=logits)
-            action = dist.sample()
+            action = logits.argmax(1) if imitating and cfg.imitation_greedy_rollout else dist.sample()
             explore = torch.from_numpy(rng.random(cfg.num_envs) < epsilon)
             if explore.any():
                 action = torch.where(explore, torch.from_numpy(rng.integers(0, n_actions, cfg.num_envs)), action)
