@@ -17,7 +17,9 @@ reward_scale: 0.01
 imitation_steps: 450000
 # soft targets: softmax of minus the planner's per-action costs at temperature 0.15 (cost units)
 imitation_temperature: 0.15
-expert_mix_start: 0.5
+# DAgger β = 0: the learner drives every decision of the warm start and the planner only labels, so the
+# labelled states are the learner's own (0.5 until session 8; docs/training.md)
+expert_mix_start: 0.0
 imitation_updates: 4
 imitation_batch_size: 128
 imitation_buffer: 100000
