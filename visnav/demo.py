@@ -7,13 +7,18 @@
 3. Write ``report.md`` with the comparison table (Markdown + CSV), the learning-curve PNG and an
    episode GIF of the pretrained policy (camera beside the top-down map).
 
-Every stage is skipped when its output exists, so an interrupted job resumes where it stopped.
+Every stage is skipped when its output exists and its inputs (the shipped weights, the recipe, the job's
+sizes, the visnav version) are those it was made from, so an interrupted job resumes where it stopped and a
+rerun after an update redoes what the update changed.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import hashlib
 import json
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +52,39 @@ class MainJob:
     curve_episodes: int = 50
     seed: int = 1
     gif_frames: int = 150
+
+
+def _stage_inputs(job: MainJob) -> dict[str, str]:
+    """A fingerprint of what each stage's output is made from."""
+    import visnav
+    from visnav.algos.checkpoint import latest_checkpoint
+    from visnav.pretrained import pretrained_checkpoint
+
+    meta = latest_checkpoint(pretrained_checkpoint())
+    weights = hashlib.sha256(meta.read_bytes() + meta.with_suffix(".safetensors").read_bytes()).hexdigest()
+    recipe = hashlib.sha256(RECIPE.read_bytes()).hexdigest()
+    sizes = json.dumps(dataclasses.asdict(job), sort_keys=True)
+    return {"pretrained": f"{visnav.__version__} {weights} {job.episodes}",
+            "planner": f"{visnav.__version__} {job.episodes}",
+            "short_training": f"{visnav.__version__} {recipe} {sizes}"}
+
+
+def _forget_stale_stages(out: Path, inputs: dict[str, str]) -> None:
+    """Removes the outputs of the stages whose inputs differ from those recorded in ``out`` (or are unrecorded)."""
+    from visnav.reproduce.stages import atomic_write_text
+
+    path = out / "stage_inputs.json"
+    recorded = json.loads(path.read_text()) if path.exists() else {}
+    for name, key in inputs.items():
+        if recorded.get(name) == key:
+            continue
+        outputs = [out / "records" / f"{name}.jsonl"] + ([out / name] if name == "short_training" else [])
+        stale = [p for p in outputs if p.exists()]
+        if stale:
+            print(f"[{name}] made from other inputs (weights, recipe, sizes or visnav version): redoing it", flush=True)
+        for p in stale:
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    atomic_write_text(path, json.dumps(inputs, indent=2))
 
 
 def _evaluate(name: str, factory: Any, env_kwargs: dict[str, Any], out: Path, episodes: int | None,
@@ -146,6 +184,7 @@ def run_main(out: str | Path, job: MainJob | None = None) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     pretrained_checkpoint()  # fail early, in one line, when none is installed
+    _forget_stale_stages(out, _stage_inputs(job))
     factory, kwargs = agent_factory("pretrained")
     results = {"pretrained": _evaluate("pretrained", factory, dict(kwargs), out, job.episodes, expert=False),
                "planner": _evaluate("planner", planner_factory, {"width": 64, "height": 64}, out, job.episodes,
