@@ -15,12 +15,11 @@ rerun after an update redoes what the update changed.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import hashlib
 import json
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +53,16 @@ class MainJob:
     gif_frames: int = 150
 
 
+def _records_path(out: Path, stage: str) -> Path:
+    """The per-episode records of one evaluation stage."""
+    return out / "records" / f"{stage}.jsonl"
+
+
+def _training_dir(out: Path) -> Path:
+    """The run folder of the short training."""
+    return out / "short_training"
+
+
 def _stage_inputs(job: MainJob) -> dict[str, str]:
     """A fingerprint of what each stage's output is made from."""
     import visnav
@@ -63,7 +72,7 @@ def _stage_inputs(job: MainJob) -> dict[str, str]:
     meta = latest_checkpoint(pretrained_checkpoint())
     weights = hashlib.sha256(meta.read_bytes() + meta.with_suffix(".safetensors").read_bytes()).hexdigest()
     recipe = hashlib.sha256(RECIPE.read_bytes()).hexdigest()
-    sizes = json.dumps(dataclasses.asdict(job), sort_keys=True)
+    sizes = json.dumps(asdict(job), sort_keys=True)
     return {"pretrained": f"{visnav.__version__} {weights} {job.episodes}",
             "planner": f"{visnav.__version__} {job.episodes}",
             "short_training": f"{visnav.__version__} {recipe} {sizes}"}
@@ -78,7 +87,7 @@ def _forget_stale_stages(out: Path, inputs: dict[str, str]) -> None:
     for name, key in inputs.items():
         if recorded.get(name) == key:
             continue
-        outputs = [out / "records" / f"{name}.jsonl"] + ([out / name] if name == "short_training" else [])
+        outputs = [_records_path(out, name)] + ([_training_dir(out)] if name == "short_training" else [])
         stale = [p for p in outputs if p.exists()]
         if stale:
             print(f"[{name}] made from other inputs (weights, recipe, sizes or visnav version): redoing it", flush=True)
@@ -92,7 +101,7 @@ def _evaluate(name: str, factory: Any, env_kwargs: dict[str, Any], out: Path, ep
     from visnav.eval.metrics import aggregate_metrics
     from visnav.reproduce.stages import evaluate_to_jsonl, planner_factory
 
-    path = out / "records" / f"{name}.jsonl"
+    path = _records_path(out, name)
     print(f"[{name}] evaluating on the sim test split ({episodes or 200} episodes) ...", flush=True)
     traces = evaluate_to_jsonl(path, factory, "sim", "test", episodes=episodes, algo=name, seed=0,
                                expert_factory=planner_factory if expert else None, env_kwargs=env_kwargs,
@@ -103,7 +112,7 @@ def _evaluate(name: str, factory: Any, env_kwargs: dict[str, Any], out: Path, ep
 def _train(job: MainJob, out: Path) -> Path:
     from visnav.train import train
 
-    run = out / "short_training"
+    run = _training_dir(out)
     if (run / "result.json").exists():
         return run
     print(f"[training] improved-reinforce, {job.train_steps:,} steps of the pretrained recipe ...", flush=True)
