@@ -127,3 +127,11 @@ imitation_rgb_dropout: 0.0
 # states) added to each policy-gradient update, which keeps the fine-tuned actor near the planner (DAPG-style,
 # Rajeswaran et al. 2018); 0 = the paper's update alone.
 finetune_imitation_coef: 0.0
+# How the trained policy drives in every evaluation of the run and in ``visnav evaluate`` of its checkpoints:
+# ``argmax`` (greedy: the most probable action) or ``interpolation`` (the paper's action interpolation: the
+# probability-weighted mean of the 6 actions' wheel commands, smoothed; VisNav envs only, see
+# :mod:`visnav.envs.decision`). Training itself samples discrete actions either way.
+decision_rule: argmax
+# With ``decision_rule: interpolation``: weight of the previous wheel command in the exponential smoothing of
+# the interpolated commands (0 = none, must be below 1).
+interpolation_smoothing: 0.0

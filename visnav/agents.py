@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from visnav.envs.decision import DecisionRule
+
 # env options a trained policy depends on (its input); the rest may change at evaluation
 POLICY_ENV_KEYS = ("width", "height", "hfov_deg", "k1", "k2", "observation_keys", "past_depth_lag", "action_mode",
                    "camera")
@@ -15,15 +17,24 @@ POLICY_ENV_KEYS = ("width", "height", "hfov_deg", "k1", "k2", "observation_keys"
 class PolicyAgent:
     """A trained actor-critic policy (improved-reinforce / reinforce checkpoints).
 
+    It drives by its decision rule (:mod:`visnav.envs.decision`): the run's ``decision_rule`` unless
+    ``decision`` overrides it. With ``interpolation`` the agent is ``continuous``: ``act`` returns the
+    interpolation action mode's score vector, ``env_kwargs`` select that mode, and
+    ``discrete_action(command)`` is the most probable action (recorded for the discrete metrics).
+
     Args:
         policy: the :class:`visnav.models.ActorCritic`.
         env_kwargs: the env options the policy was trained with (camera, observation keys).
         meta: the checkpoint's metadata.
+        decision: the decision rule; ``None`` = the one in ``meta["config"]`` (arg-max if it names none).
     """
 
-    def __init__(self, policy: Any, env_kwargs: dict[str, Any], meta: dict[str, Any]) -> None:
+    def __init__(self, policy: Any, env_kwargs: dict[str, Any], meta: dict[str, Any],
+                 decision: DecisionRule | None = None) -> None:
         self.policy = policy
-        self.env_kwargs = {k: v for k, v in env_kwargs.items() if k in POLICY_ENV_KEYS}
+        self.decision = decision or DecisionRule.from_config(meta.get("config") or {})
+        self.continuous = self.decision.continuous
+        self.env_kwargs = self.decision.env_kwargs({k: v for k, v in env_kwargs.items() if k in POLICY_ENV_KEYS})
         self.meta = meta
         self._last: tuple[Any, float] | None = None  # (observation object, raw value) of the last act()
 
@@ -35,11 +46,27 @@ class PolicyAgent:
 
         return obs_tensor({k: np.asarray(v)[None] for k, v in obs.items()})
 
-    def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int:
-        action, value = self.policy.act_and_value(self._batch(obs), deterministic=deterministic)
+    def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int | np.ndarray:
+        """The command for one raw observation: an action index, or the interpolation scores (see the class).
+
+        ``deterministic=False`` samples a discrete action from the softmax (arg-max rule only).
+        """
+        import torch
+
+        if not deterministic and self.continuous:
+            raise ValueError("the interpolation decision rule is deterministic; sample with decision 'argmax'")
+        with torch.no_grad():
+            logits, value = self.policy(self._batch(obs))
         # one forward pass gives both heads: value() of the same observation object reuses it
         self._last = (obs, float(value[0]))
-        return int(action[0])
+        if not deterministic:
+            return int(torch.distributions.Categorical(logits=logits).sample()[0])
+        command = self.decision.commands(logits.numpy())[0]
+        return command if self.continuous else int(command)
+
+    def discrete_action(self, command: np.ndarray) -> int:
+        """The discrete action recorded for a command (:meth:`DecisionRule.discrete_action`)."""
+        return self.decision.discrete_action(command)
 
     def value(self, obs: dict[str, np.ndarray]) -> float:
         """The critic's V(s) in the env's reward units, or NaN for a policy without a critic.
@@ -198,7 +225,7 @@ def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any]) -> SB3Agent:
     return SB3Agent(policy, algo, dict(cfg.get("env_kwargs") or {}), meta)
 
 
-def load_agent(path: str | Path) -> PolicyAgent | SB3Agent:
+def load_agent(path: str | Path, decision: DecisionRule | None = None) -> PolicyAgent | SB3Agent:
     """Load a trained agent from a checkpoint file or run folder.
 
     Args:
@@ -207,6 +234,8 @@ def load_agent(path: str | Path) -> PolicyAgent | SB3Agent:
             ``improved-reinforce`` / ``reinforce`` give a :class:`PolicyAgent`; ``ppo``, ``sac``,
             ``ddpg``, ``dqn`` and ``transformer-ppo`` an :class:`SB3Agent`; or ``"pretrained"``, the
             policy shipped with visnav (:mod:`visnav.pretrained`).
+        decision: decision rule of an actor-critic policy (improved-reinforce / reinforce); ``None`` = the
+            one its run was configured with. SB3 agents keep their own (``ValueError`` if one is given).
 
     Raises:
         visnav.algos.checkpoint.CheckpointError: missing, truncated or corrupt checkpoint.
@@ -220,7 +249,9 @@ def load_agent(path: str | Path) -> PolicyAgent | SB3Agent:
         p = p / "checkpoints"
     tensors, meta = load_checkpoint(p)
     if meta.get("algo") in SB3_ALGOS:
+        if decision is not None:
+            raise ValueError(f"a decision rule applies to improved-reinforce / reinforce policies, not {meta['algo']}")
         return load_sb3_agent(tensors, meta)
     policy, meta = load_policy(p)
     cfg = meta["config"]
-    return PolicyAgent(policy, dict(cfg.get("env_kwargs") or {}), meta)
+    return PolicyAgent(policy, dict(cfg.get("env_kwargs") or {}), meta, decision)

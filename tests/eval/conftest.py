@@ -68,11 +68,12 @@ HANDMADE_ENV_KWARGS = {"width": 32, "height": 32}
 
 
 def handmade_checkpoint(folder: Path, algo: str = "improved-reinforce", reward_scale: float = 1.0, seed: int = 0,
-                        critic_bias: float = 1.5) -> Path:
+                        critic_bias: float = 1.5, **config: Any) -> Path:
     """An untrained ``paper_cnn`` actor-critic saved as a ``visnav train`` checkpoint (run folder ``folder``).
 
     The weights are seeded (``torch.manual_seed(0)``), so every call builds the same network; the
-    critic's output bias is set to ``critic_bias`` so that V(s) is clearly non-zero.
+    critic's output bias is set to ``critic_bias`` so that V(s) is clearly non-zero. ``config`` adds run
+    config fields (e.g. ``decision_rule``).
 
     Returns:
         The run folder (``folder``, with ``checkpoints/step_000000000.*``).
@@ -90,7 +91,7 @@ def handmade_checkpoint(folder: Path, algo: str = "improved-reinforce", reward_s
     with torch.no_grad():
         policy.critic[-1].bias.fill_(critic_bias)
     config = {"env_id": HANDMADE_ENV, "env_kwargs": dict(HANDMADE_ENV_KWARGS), "encoder": "paper_cnn",
-              "vectorization": "sync", "reward_scale": reward_scale, "seed": seed}
+              "vectorization": "sync", "reward_scale": reward_scale, "seed": seed, **config}
     save_checkpoint(Path(folder) / "checkpoints", 0, module_tensors("policy", policy.state_dict()),
                     {"algo": algo, "config": config})
     return Path(folder)

@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from visnav.algos.config import CommonConfig
-from visnav.algos.envs import final_observations, finished_episodes, make_vector_env
+from visnav.algos.envs import final_observations, finished_episodes, is_visnav, make_vector_env
 from visnav.algos.imitation import (
     ExpertLabeller,
     LabelledBuffer,
@@ -44,8 +44,9 @@ from visnav.algos.imitation import (
     takeover_mask,
 )
 from visnav.algos.run import Run
-from visnav.algos.torch_base import adam, greedy, linear, make_policy, obs_tensor, pack, unpack
+from visnav.algos.torch_base import adam, decide, linear, make_policy, obs_tensor, pack, unpack
 from visnav.config import ConfigError
+from visnav.envs.decision import DecisionRule
 
 
 @dataclass
@@ -141,6 +142,14 @@ class Config(CommonConfig):
     """After the warm start, the weight of a replayed imitation term (one minibatch of the warm start's
     labelled states) added to each policy-gradient update, which keeps the fine-tuned actor near the planner
     (DAPG-style, Rajeswaran et al. 2018); 0 = the paper's update alone."""
+    decision_rule: str = "argmax"
+    """How the trained policy drives in every evaluation of the run and in ``visnav evaluate`` of its
+    checkpoints: ``argmax`` (greedy: the most probable action) or ``interpolation`` (the paper's action
+    interpolation: the probability-weighted mean of the 6 actions' wheel commands, smoothed; VisNav envs only,
+    see :mod:`visnav.envs.decision`). Training itself samples discrete actions either way."""
+    interpolation_smoothing: float = 0.0
+    """With ``decision_rule: interpolation``: weight of the previous wheel command in the exponential smoothing of
+    the interpolated commands (0 = none, must be below 1)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -160,6 +169,10 @@ class Config(CommonConfig):
             raise ConfigError("imitation_temperature: must not be negative")
         if self.imitation_first_hold < 1:
             raise ConfigError("imitation_first_hold: must be at least 1")
+        try:
+            DecisionRule(self.decision_rule, self.interpolation_smoothing)
+        except ValueError as exc:
+            raise ConfigError(f"decision_rule/interpolation_smoothing: {exc}") from exc
         if self.takeover_margin < 0:
             raise ConfigError("takeover_margin: must not be negative (0 = off)")
         PhotometricJitter(self.imitation_augment, self.imitation_rgb_dropout)  # validates both
@@ -189,6 +202,10 @@ def advantages(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor,
 def train(cfg: Config, run: Run) -> dict[str, Any]:
     """Trains with ``cfg`` in ``run``; returns the last evaluation and the final checkpoint path."""
     torch.set_num_threads(cfg.torch_threads)
+    rule = DecisionRule.from_config(vars(cfg))
+    if rule.continuous and not is_visnav(cfg.env_id):
+        raise ConfigError(f"decision_rule: interpolation needs a VisNav env (its interpolation action mode), "
+                          f"not {cfg.env_id}")
     envs = make_vector_env(cfg.env_id, cfg.num_envs, cfg.env_kwargs, cfg.vectorization)
     policy = make_policy(envs.single_observation_space, envs.single_action_space, cfg.encoder,
                          value_bounds=cfg.value_bounds, channels_last=cfg.channels_last)
@@ -309,12 +326,12 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         if run.log_due(step):
             _log(run, step, stats)
         if run.eval_due(step):
-            run.evaluate(step, greedy(policy))
+            run.evaluate(step, decide(policy, rule), rule.env_kwargs())
         if run.ckpt_due(step):
             run.save(step, *pack(policy, optimizer), generator=rng)
 
     _log(run, step, stats)
-    result = run.evaluate(step, greedy(policy))
+    result = run.evaluate(step, decide(policy, rule), rule.env_kwargs())
     path = run.save(step, *pack(policy, optimizer), generator=rng)
     envs.close()
     return {"step": step, "eval": result, "checkpoint": str(path)}

@@ -27,7 +27,7 @@ import torch
 from visnav.algos.config import CommonConfig
 from visnav.algos.envs import as_dict_obs, finished_episodes, make_vector_env
 from visnav.algos.run import Run
-from visnav.algos.torch_base import adam, greedy, make_policy, obs_tensor, pack, unpack
+from visnav.algos.torch_base import adam, decide, make_policy, obs_tensor, pack, unpack
 from visnav.config import ConfigError
 
 
@@ -174,7 +174,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         if run.log_due(step):
             run.logger.log_window(step)
         if (cfg.test_every and iteration % cfg.test_every == 0) or (not cfg.test_every and run.eval_due(step)):
-            tests.append(run.evaluate(step, greedy(policy))["success_rate"])
+            tests.append(run.evaluate(step, decide(policy))["success_rate"])
         if run.ckpt_due(step):
             run.save(step, *_pack(policy, optimizer, iteration, baseline, tests))
         window = tests[-cfg.stability_window:]
@@ -190,7 +190,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             break
 
     run.logger.log_window(step)
-    result = run.evaluate(step, greedy(policy))
+    result = run.evaluate(step, decide(policy))
     path = run.save(step, *_pack(policy, optimizer, iteration, baseline, tests))
     envs.close()
     return {"step": step, "iterations": iteration, "stop_reason": stop_reason, "eval": result,

@@ -90,11 +90,16 @@ class Run:
         resumed run does not replay the scenes it already trained on."""
         return self.cfg.seed + self.start_step
 
-    def evaluate(self, step: int, act: ActFn) -> dict[str, float]:
-        """Greedy evaluation on the held-out seeds; logs ``eval/...`` (with ``eval/train_wall_s``, the training
-        wall-clock so far without evaluations) and returns the figures."""
+    def evaluate(self, step: int, act: ActFn, env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
+        """Deterministic evaluation on the held-out seeds; logs ``eval/...`` (with ``eval/train_wall_s``, the
+        training wall-clock so far without evaluations) and returns the figures.
+
+        ``env_kwargs`` replaces the evaluation env's options (e.g. a decision rule's action mode, see
+        :meth:`visnav.envs.decision.DecisionRule.env_kwargs`); it is read at the first call only.
+        """
         if self._evaluator is None:
             kwargs = eval_env_kwargs(self.cfg.env_id, self.cfg.env_kwargs, self.cfg.eval_env_kwargs)
+            kwargs = kwargs if env_kwargs is None else {**kwargs, **env_kwargs}
             self._evaluator = Evaluator(self.cfg.env_id, kwargs, self.cfg.eval_episodes, self.cfg.eval_seed,
                                         self.cfg.vectorization)
         if step == self._last_eval_step:  # e.g. the final evaluation right after a periodic one

@@ -14,6 +14,7 @@ from visnav.algos.checkpoint import restore_rng as _restore_rng
 from visnav.algos.envs import as_dict_obs
 from visnav.algos.evaluation import ActFn
 from visnav.config import ConfigError
+from visnav.envs.decision import DecisionRule
 from visnav.models import ActorCritic, build_policy
 
 
@@ -52,12 +53,18 @@ def adam(policy: torch.nn.Module, lr: float, eps: float) -> torch.optim.Adam:
         return torch.optim.Adam(policy.parameters(), lr=lr, eps=eps)
 
 
-def greedy(policy: ActorCritic) -> ActFn:
-    """The policy's greedy (arg-max) action function for batched NumPy observations."""
+def decide(policy: ActorCritic, rule: DecisionRule | None = None) -> ActFn:
+    """The policy's deterministic action function for batched NumPy observations under ``rule``.
+
+    ``rule`` defaults to the arg-max; an ``interpolation`` rule returns the score vectors of the
+    interpolation action mode, so the env must be built with ``rule.env_kwargs(...)``.
+    """
+    rule = rule or DecisionRule()
 
     def act(obs: Any) -> np.ndarray:
         with torch.no_grad():
-            return policy.act(obs_tensor(obs), deterministic=True).numpy()
+            logits, _ = policy(obs_tensor(obs))
+        return rule.commands(logits.numpy())
 
     return act
 

@@ -37,12 +37,13 @@ def policy_source(args: argparse.Namespace) -> str:
     return "pretrained" if args.pretrained else args.checkpoint
 
 
-def load_agent_arg(args: argparse.Namespace) -> Any:
-    """:func:`visnav.load_agent` of the ``--checkpoint`` / ``--pretrained`` choice; a bad file is a CLIError."""
+def load_agent_arg(args: argparse.Namespace, decision: Any = None) -> Any:
+    """:func:`visnav.load_agent` of the ``--checkpoint`` / ``--pretrained`` choice (with an optional decision
+    rule, :class:`visnav.envs.decision.DecisionRule`); a bad file or rule is a CLIError."""
     from visnav.agents import load_agent
     from visnav.algos.checkpoint import CheckpointError
 
     try:
-        return load_agent(policy_source(args))
-    except CheckpointError as exc:
+        return load_agent(policy_source(args), decision)
+    except (CheckpointError, ValueError) as exc:
         raise CLIError(str(exc)) from exc

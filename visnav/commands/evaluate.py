@@ -32,7 +32,7 @@ def _run(args: argparse.Namespace) -> None:
 
         factory, algo, env_kwargs = PlannerAgent, "planner", {"width": 32, "height": 32}
     else:
-        agent = load_agent_arg(args)
+        agent = load_agent_arg(args, _decision(args))
         algo = agent.meta.get("algo", "agent") if isinstance(agent.meta.get("algo"), str) else "agent"
         factory, env_kwargs = (lambda env: agent), agent.env_kwargs
     expert = None
@@ -60,10 +60,26 @@ def _run(args: argparse.Namespace) -> None:
         print(f"per-episode records: {records.resolve()}")
 
 
+def _decision(args: argparse.Namespace):
+    """The ``--decision`` / ``--smoothing`` override, or ``None`` (the checkpoint's own rule)."""
+    from visnav.envs.decision import DecisionRule
+
+    if args.decision is None:
+        if args.smoothing is not None:
+            raise CLIError("--smoothing needs --decision interpolation")
+        return None
+    if args.smoothing is not None and args.decision != "interpolation":
+        raise CLIError("--smoothing needs --decision interpolation")
+    try:
+        return DecisionRule(args.decision, args.smoothing or 0.0)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from exc
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="evaluate a checkpoint or the planner on a suite",
-                       description="Run a trained checkpoint (greedy) or the classical planner over the instances "
-                                   "of a named suite and print the SPEC §6 metrics.")
+                       description="Run a trained checkpoint (deterministic, by its decision rule) or the classical "
+                                   "planner over the instances of a named suite and print the SPEC §6 metrics.")
     add_policy_source(p, "checkpoint file or run folder of any visnav train algorithm", planner=True)
     p.add_argument("--suite", required=True,
                    help="sim, extreme, robustness or urban, or one group of it as SUITE/GROUP (e.g. "
@@ -75,6 +91,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="label every step with the planner's action (decision accuracy / recall)")
     p.add_argument("--records", help="write one JSON line per episode (EpisodeTrace) to this file")
     p.add_argument("--json", action="store_true", help="print one JSON object (nsr in percent, episodes, metrics)")
+    p.add_argument("--decision", choices=["argmax", "interpolation"], default=None,
+                   help="how a policy's action distribution becomes the command (improved-reinforce / reinforce "
+                        "checkpoints): argmax = the most probable action; interpolation = the paper's action "
+                        "interpolation (probability-weighted mean of the actions' wheel commands, smoothed). "
+                        "Default: the rule the checkpoint's run was configured with (decision_rule)")
+    p.add_argument("--smoothing", type=float, default=None,
+                   help="with --decision interpolation: weight of the previous wheel command in [0, 1) (default 0)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads for the policy (default 1: a batch-1 forward pass gains little from more, "
                         "and with another busy process on the machine 2 threads run up to ~30x slower)")
