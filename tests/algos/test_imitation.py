@@ -167,6 +167,25 @@ def test_soft_labeller_puts_the_most_mass_on_the_planners_action():
     assert np.mean(spread) > 1.2  # near-ties share the mass: not one-hot
 
 
+def test_choice_weight_moves_that_share_of_the_soft_target_onto_the_planners_choice():
+    soft_envs, mixed_envs = (make_vector_env("VisNav-Curve-v0", 3, FAST_ENV) for _ in range(2))
+    soft_envs.reset(seed=3)
+    mixed_envs.reset(seed=3)
+    soft, mixed = ExpertLabeller(soft_envs, temperature=0.2), ExpertLabeller(mixed_envs, 0.2, choice_weight=0.3)
+    for _ in range(25):
+        labels, soft_targets_ = soft()
+        mixed_labels, targets = mixed()
+        np.testing.assert_array_equal(mixed_labels, labels)  # same planner, same states
+        expected = 0.7 * soft_targets_
+        expected[np.arange(3), labels] += 0.3
+        np.testing.assert_allclose(targets, expected, atol=1e-6)
+        assert targets.dtype == np.float32
+        soft_envs.step(labels)
+        mixed_envs.step(labels)
+    with pytest.raises(ConfigError, match="imitation_choice_weight"):
+        train("improved-reinforce", "/nonexistent/never", imitation_choice_weight=1.5)
+
+
 def test_labeller_with_a_longer_first_hold_prices_actions_as_that_planner_does():
     from dataclasses import replace
 

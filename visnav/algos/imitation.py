@@ -40,12 +40,17 @@ class ExpertLabeller:
             (which the learner did not necessarily follow).
         first_hold: decision steps the planner holds the first action of every candidate
             (:attr:`~visnav.algos.planner.LocalPlannerConfig.first_steps`; 2 = as it drives).
+        choice_weight: with soft targets, the share of the target put on the action the planner chose
+            (``(1 − w)·softmax + w·one-hot``): where first-action costs nearly tie, the planner's choice,
+            kept over decisions by its hysteresis, breaks the tie the way it drives; 0 = soft targets only.
 
     Raises:
-        ConfigError: the env is not visnav's native vector env, or the temperature is negative.
+        ConfigError: the env is not visnav's native vector env, the temperature is negative or the
+            choice weight is outside [0, 1].
     """
 
-    def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False, first_hold: int = 2) -> None:
+    def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False, first_hold: int = 2,
+                 choice_weight: float = 0.0) -> None:
         from dataclasses import replace
 
         from visnav.algos.planner import BatchExpert, PlannerConfig
@@ -55,7 +60,10 @@ class ExpertLabeller:
             raise ConfigError("imitation_steps: planner labels need a visnav env with native vectorization")
         if temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
+        if not 0.0 <= choice_weight <= 1.0:
+            raise ConfigError(f"imitation_choice_weight: {choice_weight} is outside [0, 1]")
         self.sim = sim
+        self.choice_weight = choice_weight
         config = PlannerConfig().memoryless() if memoryless else PlannerConfig()
         self.expert = BatchExpert(replace(config, local=replace(config.local, first_steps=first_hold)))
         self.temperature = temperature
@@ -66,11 +74,14 @@ class ExpertLabeller:
         The planner's (N, 6) per-action costs of the same decision are kept in :attr:`costs`."""
         actions = self.expert.actions(self.sim)
         self.costs = self.expert.action_costs()
+        chosen = np.zeros((len(actions), self.expert.n_actions), dtype=np.float32)
+        chosen[np.arange(len(actions)), actions] = 1.0
         if self.temperature == 0:
-            targets = np.zeros((len(actions), self.expert.n_actions), dtype=np.float32)
-            targets[np.arange(len(actions)), actions] = 1.0
-            return actions, targets
-        return actions, soft_targets(self.costs, self.temperature)
+            return actions, chosen
+        soft = soft_targets(self.costs, self.temperature)
+        if self.choice_weight == 0:
+            return actions, soft
+        return actions, ((1.0 - self.choice_weight) * soft + self.choice_weight * chosen).astype(np.float32)
 
 
 def takeover_mask(costs: np.ndarray, actions: np.ndarray, margin: float) -> np.ndarray:

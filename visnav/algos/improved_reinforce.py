@@ -96,6 +96,12 @@ class Config(CommonConfig):
     """Imitation targets: 0 = the planner's action (one-hot); > 0 = softmax of minus the planner's cost of each
     first action over this temperature (cost units: a near-tie is ~0.05, a predicted collision ~1000), which
     spreads near-ties and tells the actor which actions are fatal."""
+    imitation_choice_weight: float = 0.0
+    """With soft targets, the share of each imitation target put on the action the planner chose:
+    ``(1 − w)·softmax(costs) + w·one-hot(choice)``. Where the first-action costs nearly tie (straight against a
+    slight turn), the soft target splits evenly and the learner's arg-max keeps driving straight while the planner,
+    held by its hysteresis, drifts aside for many decisions in a row; the choice breaks such ties its way. 0 = soft
+    targets only."""
     imitation_fatal_coef: float = 0.0
     """Weight of an unlikelihood term ``−log(1 − π(fatal))`` beside every imitation cross-entropy, where the fatal
     actions of a state are those the planner costs more than ``imitation_fatal_margin`` above its cheapest (a
@@ -167,6 +173,8 @@ class Config(CommonConfig):
             raise ConfigError("imitation_fatal_coef: must not be negative; imitation_fatal_margin: must be positive")
         if self.imitation_temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
+        if not 0.0 <= self.imitation_choice_weight <= 1.0:
+            raise ConfigError(f"imitation_choice_weight: {self.imitation_choice_weight} is outside [0, 1]")
         if self.imitation_first_hold < 1:
             raise ConfigError("imitation_first_hold: must be at least 1")
         try:
@@ -220,7 +228,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     labeller = None
     if cfg.imitation_steps > step:
         labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless,
-                                  cfg.imitation_first_hold)
+                                  cfg.imitation_first_hold, cfg.imitation_choice_weight)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     jitter = PhotometricJitter(cfg.imitation_augment, cfg.imitation_rgb_dropout)
