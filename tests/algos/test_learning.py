@@ -9,7 +9,7 @@ import pytest
 from tests.algos.conftest import FAST_ENV, metric
 from visnav.algos.envs import make_vector_env
 from visnav.algos.evaluation import Evaluator
-from visnav.algos.torch_base import greedy, make_policy
+from visnav.algos.torch_base import decide, make_policy
 from visnav.train import seed_everything, train
 
 pytestmark = pytest.mark.slow
@@ -28,7 +28,7 @@ def test_untrained_policy_fails_the_straight_road():
     env = make_vector_env("VisNav-Straight-v0", 1, FAST_ENV)
     policy = make_policy(env.single_observation_space, env.single_action_space, "paper_cnn")
     evaluator = Evaluator("VisNav-Straight-v0", FAST_ENV, 32, 1_000_000)
-    assert evaluator(greedy(policy))["success_rate"] < 0.3
+    assert evaluator(decide(policy))["success_rate"] < 0.3
 
 
 def test_improved_reinforce_learns_straight_road(tmp_path):
