@@ -81,3 +81,13 @@ def test_onnx_agent_acts_on_raw_observations(tmp_path):
         expected = policy({k: torch.from_numpy(np.asarray(v)[None]) for k, v in processed.items()})[0].argmax(-1)
     assert action == int(expected)
     assert 0 <= agent.act(raw, deterministic=False, rng=rng) < 6
+    # the interpolation rule hands on the policy's probabilities as the interpolation mode's scores
+    from visnav.envs.decision import SCORE_TEMPERATURE, DecisionRule
+
+    blended = OnnxAgent(tmp_path / "p.onnx", pipeline, decision=DecisionRule("interpolation"))
+    blended.reset()
+    scores = blended.act(raw)
+    with torch.no_grad():
+        probs = torch.softmax(policy({k: torch.from_numpy(np.asarray(v)[None]) for k, v in processed.items()})[0], -1)
+    assert scores.shape == (6,) and scores.dtype == np.float32
+    np.testing.assert_allclose(np.exp(SCORE_TEMPERATURE * scores.astype(np.float64)), probs[0].numpy(), rtol=1e-4)
