@@ -334,12 +334,12 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         if run.log_due(step):
             _log(run, step, stats)
         if run.eval_due(step):
-            run.evaluate(step, decide(policy, rule), rule.env_kwargs())
+            run.evaluate(step, decide(policy, rule), rule.env_kwargs)
         if run.ckpt_due(step):
             run.save(step, *pack(policy, optimizer), generator=rng)
 
     _log(run, step, stats)
-    result = run.evaluate(step, decide(policy, rule), rule.env_kwargs())
+    result = run.evaluate(step, decide(policy, rule), rule.env_kwargs)
     path = run.save(step, *pack(policy, optimizer), generator=rng)
     envs.close()
     return {"step": step, "eval": result, "checkpoint": str(path)}

@@ -8,6 +8,7 @@ run decides where, when and how (atomically, with the resolved config and RNG st
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -90,16 +91,17 @@ class Run:
         resumed run does not replay the scenes it already trained on."""
         return self.cfg.seed + self.start_step
 
-    def evaluate(self, step: int, act: ActFn, env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
+    def evaluate(self, step: int, act: ActFn,
+                 env_options: Callable[[dict[str, Any]], dict[str, Any]] | None = None) -> dict[str, float]:
         """Deterministic evaluation on the held-out seeds; logs ``eval/...`` (with ``eval/train_wall_s``, the
         training wall-clock so far without evaluations) and returns the figures.
 
-        ``env_kwargs`` replaces the evaluation env's options (e.g. a decision rule's action mode, see
-        :meth:`visnav.envs.decision.DecisionRule.env_kwargs`); it is read at the first call only.
+        ``env_options`` maps the evaluation env's options to those ``act``'s commands need (e.g. a decision
+        rule's action mode, :meth:`visnav.envs.decision.DecisionRule.env_kwargs`); used at the first call only.
         """
         if self._evaluator is None:
             kwargs = eval_env_kwargs(self.cfg.env_id, self.cfg.env_kwargs, self.cfg.eval_env_kwargs)
-            kwargs = kwargs if env_kwargs is None else {**kwargs, **env_kwargs}
+            kwargs = kwargs if env_options is None else env_options(kwargs)
             self._evaluator = Evaluator(self.cfg.env_id, kwargs, self.cfg.eval_episodes, self.cfg.eval_seed,
                                         self.cfg.vectorization)
         if step == self._last_eval_step:  # e.g. the final evaluation right after a periodic one
