@@ -61,8 +61,7 @@ class PolicyAgent:
         self._last = (obs, float(value[0]))
         if not deterministic:
             return int(torch.distributions.Categorical(logits=logits).sample()[0])
-        command = self.decision.commands(logits.numpy())[0]
-        return command if self.continuous else int(command)
+        return self.decision.command(logits[0].numpy())
 
     def discrete_action(self, command: np.ndarray) -> int:
         """The discrete action recorded for a command (:meth:`DecisionRule.discrete_action`)."""

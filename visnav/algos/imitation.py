@@ -74,13 +74,13 @@ class ExpertLabeller:
         The planner's (N, 6) per-action costs of the same decision are kept in :attr:`costs`."""
         actions = self.expert.actions(self.sim)
         self.costs = self.expert.action_costs()
+        soft = soft_targets(self.costs, self.temperature) if self.temperature > 0 else None
+        if soft is not None and self.choice_weight == 0:
+            return actions, soft
         chosen = np.zeros((len(actions), self.expert.n_actions), dtype=np.float32)
         chosen[np.arange(len(actions)), actions] = 1.0
-        if self.temperature == 0:
+        if soft is None:
             return actions, chosen
-        soft = soft_targets(self.costs, self.temperature)
-        if self.choice_weight == 0:
-            return actions, soft
         return actions, ((1.0 - self.choice_weight) * soft + self.choice_weight * chosen).astype(np.float32)
 
 

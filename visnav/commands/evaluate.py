@@ -64,12 +64,10 @@ def _decision(args: argparse.Namespace):
     """The ``--decision`` / ``--smoothing`` override, or ``None`` (the checkpoint's own rule)."""
     from visnav.envs.decision import DecisionRule
 
-    if args.decision is None:
-        if args.smoothing is not None:
-            raise CLIError("--smoothing needs --decision interpolation")
-        return None
     if args.smoothing is not None and args.decision != "interpolation":
         raise CLIError("--smoothing needs --decision interpolation")
+    if args.decision is None:
+        return None
     try:
         return DecisionRule(args.decision, args.smoothing or 0.0)
     except ValueError as exc:

@@ -49,8 +49,7 @@ class OnnxAgent:
         logits, _ = self.policy(self.pipeline(obs))
         logits = logits[0].astype(np.float64)
         if deterministic:
-            command = self.decision.commands(logits[None])[0]
-            return command if self.decision.continuous else int(command)
+            return self.decision.command(logits)
         probs = np.exp(logits - logits.max())
         probs /= probs.sum()
         return int((rng or np.random.default_rng()).choice(len(probs), p=probs))

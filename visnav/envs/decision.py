@@ -79,6 +79,11 @@ class DecisionRule:
         log_probs = shifted - np.log(np.exp(shifted).sum(axis=-1, keepdims=True))
         return np.clip(log_probs / SCORE_TEMPERATURE, -1.0, 1.0).astype(np.float32)
 
+    def command(self, logits: np.ndarray) -> int | np.ndarray:
+        """The command for one observation's logits (6,): an ``int`` action, or the float32 scores (6,)."""
+        command = self.commands(np.asarray(logits)[None])[0]
+        return command if self.continuous else int(command)
+
     @staticmethod
     def discrete_action(command: np.ndarray) -> int:
         """The discrete action a command stands for in the metrics: its most probable action."""
