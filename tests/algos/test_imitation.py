@@ -208,6 +208,58 @@ def test_labeller_with_a_longer_first_hold_prices_actions_as_that_planner_does()
     assert differs > 10  # the hold changes the prices, it is not ignored
 
 
+def test_learner_hold_prices_only_the_learners_action_and_as_a_held_planner_does():
+    envs = make_vector_env("VisNav-Curve-v0", 2, FAST_ENV)
+    envs.reset(seed=4)
+    plain, held = ExpertLabeller(envs, temperature=0.15), ExpertLabeller(envs, temperature=0.15, learner_hold=4)
+    rng = np.random.default_rng(0)
+    raised = 0
+    for _ in range(40):
+        learner = rng.integers(0, 6, size=2)
+        labels, _ = plain()
+        held_labels, targets = held(learner)
+        np.testing.assert_array_equal(held_labels, labels)  # the decision itself is unchanged
+        others = np.ones((2, 6), dtype=bool)
+        others[np.arange(2), learner] = False
+        np.testing.assert_array_equal(held.costs[others], plain.costs[others])
+        for i in range(2):  # the learner's action: the cost with a first segment of 2 + 4 decision steps
+            assert held.costs[i, learner[i]] == pytest.approx(
+                held.expert._planners[i].held_action_cost(int(learner[i]), 6))
+        raised += int((held.costs[np.arange(2), learner] > plain.costs[np.arange(2), learner] + 0.05).sum())
+        np.testing.assert_allclose(targets, soft_targets(held.costs, 0.15), rtol=1e-6)
+        envs.step(labels)
+    assert raised > 10  # holding a turn or a stop for 0.4 s costs more than correcting at once
+    _, targets = held()  # without the learner's actions: the plain labels
+    np.testing.assert_allclose(targets, soft_targets(held.costs, 0.15), rtol=1e-6)
+    with pytest.raises(ConfigError, match="imitation_learner_hold"):
+        train("improved-reinforce", "/nonexistent/never", imitation_learner_hold=-1)
+
+
+def test_held_action_cost_with_the_usual_hold_is_the_decisions_cost_of_its_choice():
+    from dataclasses import replace
+
+    envs = make_vector_env("VisNav-Curve-v0", 1, FAST_ENV)
+    envs.reset(seed=2)
+    base = PlannerConfig()
+    planner = ClassicalPlanner(replace(base, local=replace(base.local, warm_start=False)))
+    planner.reset(envs.sim, 0)
+    with pytest.raises(RuntimeError, match="act"):
+        planner.held_action_cost(0, 4)
+    kerb = []
+    for _ in range(30):
+        action = planner.act(envs.sim, 0)
+        costs = planner.last_action_costs.copy()
+        assert planner.held_action_cost(action, 2) == pytest.approx(costs[action])
+        for a in range(6):  # the others' decision costs are lower bounds (their trap check may be skipped)
+            assert planner.held_action_cost(a, 2) >= costs[a] - 1e-9
+        kerb.append(planner.held_action_cost(4, 12) - costs[4])
+        envs.step(np.array([action]))
+    # hard right for 0.8 s from the right lane runs into the kerb: a predicted collision
+    assert np.median(kerb) > base.local.collision_cost
+    with pytest.raises(ValueError, match="0..5"):
+        planner.held_action_cost(6, 4)
+
+
 def test_first_hold_must_be_positive():
     with pytest.raises(ConfigError, match="imitation_first_hold"):
         train("improved-reinforce", "/nonexistent/never", imitation_first_hold=0)

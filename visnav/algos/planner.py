@@ -269,6 +269,9 @@ class ClassicalPlanner:
         self._wheel_table = np.zeros((N_ACTIONS, 2))
         self._candidates: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        self._decision: tuple[np.ndarray, np.ndarray, bool, int] | None = None
+        self._held: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray]] = {}
+        self._horizon_steps = 0
 
     # -- binding -----------------------------------------------------------------------------
     def reset(self, target: Any, index: int = 0) -> None:
@@ -292,6 +295,8 @@ class ClassicalPlanner:
         self._trapped = np.zeros(n_max)
         self._end = np.zeros((n_max, STATE_COLS + 1))
         self._escape = local.escape_sequences(sim.robot_cfg.decision_hz)
+        self._horizon_steps = horizon_steps
+        self._held = {}
         self._start_episode()
 
     def _cost_params(self, sim: BatchSimulator) -> np.ndarray:
@@ -359,6 +364,7 @@ class ClassicalPlanner:
         state[RO.S_PROX] = robot[K.R_PROX]
         agents, dyn = self._nearby_agents(robot[K.R_X], robot[K.R_Y])
         standing = abs(robot[K.R_VL] + robot[K.R_VR]) < 2.0 * cfg.creep_speed
+        self._decision = (agents, dyn, bool(standing), self._prev_action)
         sequences, segments = self._candidates[bool(standing)]
         n_cand = len(sequences)
         shifted = _shift_plan(self._plan) if self._plan is not None else None
@@ -394,6 +400,42 @@ class ClassicalPlanner:
         if first[best] != sequences[best, 0] or not cfg.warm_start:
             self._plan = None  # a pursuit segment is re-planned from scratch
         return int(first[best])
+
+    def held_action_cost(self, action: int, hold_steps: int) -> float:
+        """The cost of ``action`` at the last decision's state when it is held ``hold_steps`` decision
+        steps before any continuation (same candidates, costs and recoverability check as the decision,
+        only with a longer first segment).
+
+        It prices an action by what follows when the agent keeps doing it for a while instead of
+        correcting at once, e.g. a learner that puts off a swerve (a reaction delay). Call it after
+        :meth:`act`, before the simulator steps.
+        """
+        if self._decision is None:
+            raise RuntimeError("call act() first")
+        if not 0 <= action < N_ACTIONS:
+            raise ValueError(f"action must be in 0..{N_ACTIONS - 1}, got {action}")
+        sim, i, pmap, cfg = self._sim, self._index, self._map, self.config.local
+        agents, dyn, standing, prev_action = self._decision
+        key = (int(action), int(hold_steps), standing)
+        if key not in self._held:
+            codes, steps = candidate_sequences(self._horizon_steps, hold_steps, cfg.second_steps, standing)
+            keep = codes[:, 0] == action
+            self._held[key] = (np.ascontiguousarray(codes[keep]), np.ascontiguousarray(steps[keep]))
+        sequences, segments = self._held[key]
+        n = len(sequences)
+        cost, hit, trapped, end = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, STATE_COLS + 1))
+        wb = sim.worlds
+        evaluate_sequences(
+            self._state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents),
+            wb.tracks[i], wb.track_n[i], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0],
+            pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
+            pmap.lookahead, wb.goal[i], self._params, cost, hit, end,
+        )
+        cost += cfg.switch_cost * (action != prev_action) + cfg.steer_cost * abs(ACTION_STEER_DEG[action]) / 30.0
+        best = choose(cost, end, sim.phys, self._wheel_table, self._escape[0], self._escape[1], pmap.kerb_clearance,
+                      pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell, pmap.lookahead,
+                      pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, wb.goal[i], self._params, trapped)
+        return float(cost[best])
 
     def _nearby_agents(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
         wb, i = self._sim.worlds, self._index
@@ -510,6 +552,11 @@ class BatchExpert:
     def action_costs(self) -> np.ndarray:
         """(N, 6) every instance's :attr:`ClassicalPlanner.last_action_costs` of its last decision."""
         return np.stack([p.last_action_costs for p in self._planners])
+
+    def held_action_costs(self, actions: np.ndarray, hold_steps: int) -> np.ndarray:
+        """(N,) every instance's :meth:`ClassicalPlanner.held_action_cost` of its ``actions[i]`` at its last
+        decision."""
+        return np.array([p.held_action_cost(int(a), hold_steps) for p, a in zip(self._planners, actions, strict=True)])
 
 
 def is_deadlocked(target: Any, index: int = 0) -> bool:
