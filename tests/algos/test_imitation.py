@@ -224,7 +224,7 @@ def test_learner_hold_prices_only_the_learners_action_and_as_a_held_planner_does
         np.testing.assert_array_equal(held.costs[others], plain.costs[others])
         for i in range(2):  # the learner's action: the cost with a first segment of 2 + 4 decision steps
             assert held.costs[i, learner[i]] == pytest.approx(
-                held.expert._planners[i].held_action_cost(int(learner[i]), 6))
+                held.expert.planners[i].continuation_cost([int(learner[i])] * 6))
         raised += int((held.costs[np.arange(2), learner] > plain.costs[np.arange(2), learner] + 0.05).sum())
         np.testing.assert_allclose(targets, soft_targets(held.costs, 0.15), rtol=1e-6)
         envs.step(labels)
@@ -235,7 +235,7 @@ def test_learner_hold_prices_only_the_learners_action_and_as_a_held_planner_does
         train("improved-reinforce", "/nonexistent/never", imitation_learner_hold=-1)
 
 
-def test_held_action_cost_with_the_usual_hold_is_the_decisions_cost_of_its_choice():
+def test_continuation_cost_of_the_usual_hold_is_the_decisions_cost_of_its_choice():
     from dataclasses import replace
 
     envs = make_vector_env("VisNav-Curve-v0", 1, FAST_ENV)
@@ -244,20 +244,113 @@ def test_held_action_cost_with_the_usual_hold_is_the_decisions_cost_of_its_choic
     planner = ClassicalPlanner(replace(base, local=replace(base.local, warm_start=False)))
     planner.reset(envs.sim, 0)
     with pytest.raises(RuntimeError, match="act"):
-        planner.held_action_cost(0, 4)
+        planner.continuation_cost([0] * 4)
     kerb = []
     for _ in range(30):
         action = planner.act(envs.sim, 0)
         costs = planner.last_action_costs.copy()
-        assert planner.held_action_cost(action, 2) == pytest.approx(costs[action])
+        assert planner.continuation_cost([action] * 2) == pytest.approx(costs[action])
         for a in range(6):  # the others' decision costs are lower bounds (their trap check may be skipped)
-            assert planner.held_action_cost(a, 2) >= costs[a] - 1e-9
-        kerb.append(planner.held_action_cost(4, 12) - costs[4])
+            assert planner.continuation_cost([a] * 2) >= costs[a] - 1e-9
+        kerb.append(planner.continuation_cost([4] * 12) - costs[4])
         envs.step(np.array([action]))
     # hard right for 0.8 s from the right lane runs into the kerb: a predicted collision
     assert np.median(kerb) > base.local.collision_cost
     with pytest.raises(ValueError, match="0..5"):
-        planner.held_action_cost(6, 4)
+        planner.continuation_cost([0, 6])
+    with pytest.raises(ValueError, match="non-empty"):
+        planner.continuation_cost([])
+
+
+def test_buffer_add_returns_the_slots_and_relabel_replaces_one_states_target():
+    buffer = LabelledBuffer(3, _batch([0, 0]), n_actions=8)
+    np.testing.assert_array_equal(buffer.add(_batch([1, 2]), _onehot([1, 2])), [0, 1])
+    np.testing.assert_array_equal(buffer.add(_batch([3, 4]), _onehot([3, 4])), [2, 0])
+    assert buffer.written == 4 and buffer.size == 3
+    fatal = np.zeros(8, dtype=bool)
+    fatal[5] = True
+    buffer.relabel(2, _onehot([6])[0], fatal)
+    np.testing.assert_array_equal(buffer.targets[2], _onehot([6])[0])
+    np.testing.assert_array_equal(buffer.fatal[2], fatal)
+    np.testing.assert_array_equal(buffer.targets[1], _onehot([2])[0])  # the others are untouched
+
+
+def _drive_with_hindsight(steps: int, action: int, n_steps: int):
+    from visnav.algos.imitation import HindsightRelabeller
+
+    envs = make_vector_env("VisNav-Curve-v0", 2, FAST_ENV)
+    obs, _ = envs.reset(seed=1)
+    labeller = ExpertLabeller(envs, temperature=0.15)
+    buffer = LabelledBuffer(1000, obs, 6)
+    hindsight = HindsightRelabeller(labeller, buffer, steps, fatal_margin=250.0)
+    original, expected, done_any = [], {}, False
+    pending: list[tuple[list[int], object, np.ndarray, np.ndarray, list[int]]] = []
+    for _ in range(n_steps):
+        labels, targets = labeller()
+        slots = buffer.add(obs, targets)
+        hindsight.begin(slots, labels)
+        original.append(targets.copy())
+        for i in range(2):
+            pending.append(([int(slots[i])], labeller.expert.planners[i].snapshot(), labeller.costs[i].copy(),
+                            np.array([labels[i]]), []))
+        executed = np.full(2, action)
+        obs, _, terminated, truncated, _ = envs.step(executed)
+        done = terminated | truncated
+        done_any |= bool(done.any())
+        hindsight.step(executed, done)
+        for entry in pending:
+            entry[4].append(action)
+    # the expected re-pricing of the states whose k decisions are in (the oldest of each instance)
+    for slot, snapshot, costs, choice, actions in pending[: 2 * (n_steps - steps)]:
+        if len(actions) >= steps and not done_any:
+            i = slot[0] % 2
+            repriced = costs.copy()
+            repriced[action] = labeller.expert.planners[i].continuation_cost(actions[:steps], snapshot)
+            expected[slot[0]] = labeller.targets(repriced[None], choice)[0]
+    return buffer, np.concatenate(original), expected, hindsight, done_any
+
+
+def test_hindsight_reprices_the_learners_action_by_its_own_next_decisions():
+    # the learner steers hard right on a left curve: the planner would correct at once, so its label
+    # gives that action some mass; priced with the learner's own next 8 decisions it is a kerb collision
+    buffer, original, expected, hindsight, done_any = _drive_with_hindsight(steps=8, action=4, n_steps=14)
+    assert not done_any
+    assert hindsight.relabelled == 2 * (14 - 8 + 1)
+    for slot, target in expected.items():
+        np.testing.assert_allclose(buffer.targets[slot], target, rtol=1e-5, atol=1e-7)
+    relabelled = np.array(sorted(expected))
+    assert buffer.targets[relabelled, 4].mean() < 0.5 * original[relabelled, 4].mean()
+    assert buffer.fatal[relabelled, 4].any()  # a predicted collision: marked fatal
+    assert hindsight.raised > 0
+    untouched = np.arange(2 * (14 - 8 + 1), 28)  # the newest states still wait for their decisions
+    np.testing.assert_array_equal(buffer.targets[untouched], original[untouched])
+
+
+def test_hindsight_reprices_an_ended_episodes_states_with_the_decisions_it_had():
+    from visnav.sim import world as W
+
+    buffer, original, _, hindsight, done_any = _drive_with_hindsight(steps=30, action=4, n_steps=40)
+    assert done_any  # hard right runs off the road: the episode ends before 30 decisions
+    assert hindsight.relabelled > 0 and hindsight.raised > 0
+    envs = make_vector_env("VisNav-Curve-v0", 1, FAST_ENV)
+    envs.reset(seed=3)
+    tracks, track_n = W.track_table(envs.sim.worlds.worlds[0])
+    np.testing.assert_array_equal(track_n, envs.sim.worlds.track_n[0])
+    np.testing.assert_array_equal(tracks, envs.sim.worlds.tracks[0])
+
+
+def test_hindsight_needs_a_replay_buffer_and_a_positive_length():
+    from visnav.algos.imitation import HindsightRelabeller
+
+    with pytest.raises(ConfigError, match="imitation_hindsight_steps"):
+        train("improved-reinforce", "/nonexistent/never", imitation_steps=100, imitation_hindsight_steps=4,
+              imitation_updates=0, finetune_imitation_coef=0.0)
+    with pytest.raises(ConfigError, match="imitation_hindsight_steps"):
+        train("improved-reinforce", "/nonexistent/never", imitation_hindsight_steps=-1)
+    envs = make_vector_env("VisNav-Curve-v0", 1, FAST_ENV)
+    obs, _ = envs.reset(seed=0)
+    with pytest.raises(ConfigError, match="at least 1"):
+        HindsightRelabeller(ExpertLabeller(envs), LabelledBuffer(4, obs, 6), 0, 250.0)
 
 
 def test_first_hold_must_be_positive():

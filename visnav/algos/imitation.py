@@ -19,12 +19,16 @@ Labels need the privileged simulator state, so this works on visnav's native vec
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
 from visnav.config import ConfigError
+
+if TYPE_CHECKING:
+    from visnav.algos.planner import ClassicalPlanner, DecisionSnapshot
 
 
 class ExpertLabeller:
@@ -89,14 +93,89 @@ class ExpertLabeller:
         if self.held_steps and learner_actions is not None:
             rows = np.arange(len(actions))
             self.costs[rows, learner_actions] = self.expert.held_action_costs(learner_actions, self.held_steps)
-        soft = soft_targets(self.costs, self.temperature) if self.temperature > 0 else None
+        return actions, self.targets(self.costs, actions)
+
+    def targets(self, costs: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """(N, 6) float32 imitation targets of (N, 6) per-action ``costs`` whose planner chose ``actions``."""
+        soft = soft_targets(costs, self.temperature) if self.temperature > 0 else None
         if soft is not None and self.choice_weight == 0:
-            return actions, soft
+            return soft
         chosen = np.zeros((len(actions), self.expert.n_actions), dtype=np.float32)
         chosen[np.arange(len(actions)), actions] = 1.0
         if soft is None:
-            return actions, chosen
-        return actions, ((1.0 - self.choice_weight) * soft + self.choice_weight * chosen).astype(np.float32)
+            return chosen
+        return ((1.0 - self.choice_weight) * soft + self.choice_weight * chosen).astype(np.float32)
+
+
+@dataclass
+class _Pending:
+    """A labelled state waiting for the learner's next decisions (see :class:`HindsightRelabeller`)."""
+
+    index: int
+    written: int
+    snapshot: DecisionSnapshot
+    costs: np.ndarray
+    choice: int
+    actions: list[int]
+
+
+class HindsightRelabeller:
+    """Re-prices, in the replay buffer, the action the learner took in each labelled state by what it did next.
+
+    A planner label prices every first action by the *planner's* best continuation after it: "straight now,
+    swerve a moment later" is cheap because the planner would swerve. The learner, a reactive policy that sees
+    a near-tie, often drives straight again, and again, until only braking is left. Here, ``steps`` decisions
+    later, the cost of the action the learner took is replaced by the planner's cost of the learner's actual
+    ``steps`` actions followed by the planner's best continuation
+    (:meth:`~visnav.algos.planner.ClassicalPlanner.continuation_cost`), and the state's stored target and fatal
+    mask are rebuilt from the new costs (AggreVaTe's cost-to-go of the learner, Ross & Bagnell 2014, with a
+    planner roll-out instead of the learner's own after the prefix). States whose episode ends earlier are
+    re-priced with the actions up to the end.
+
+    Args:
+        labeller: the labeller whose planners and target rule are used.
+        buffer: the replay buffer holding the labelled states.
+        steps: learner decisions per re-pricing (≥ 1).
+        fatal_margin: the :func:`fatal_actions` margin of the rebuilt fatal masks.
+    """
+
+    def __init__(self, labeller: ExpertLabeller, buffer: LabelledBuffer, steps: int, fatal_margin: float) -> None:
+        if steps < 1:
+            raise ConfigError("imitation_hindsight_steps: must be at least 1 (0 = off)")
+        self.labeller, self.buffer, self.steps, self.fatal_margin = labeller, buffer, steps, fatal_margin
+        self._pending: list[list[_Pending]] = []
+        self.relabelled = 0
+        self.raised = 0
+
+    def begin(self, indices: np.ndarray, actions: np.ndarray) -> None:
+        """Remember the states just labelled (their buffer ``indices`` and the planner's chosen ``actions``)."""
+        planners = self.labeller.expert.planners
+        while len(self._pending) < len(indices):
+            self._pending.append([])
+        for i, (index, choice) in enumerate(zip(indices, actions, strict=True)):
+            self._pending[i].append(_Pending(int(index), self.buffer.written, planners[i].snapshot(),
+                                             self.labeller.costs[i].copy(), int(choice), []))
+
+    def step(self, actions: np.ndarray, done: np.ndarray) -> None:
+        """Record the learner's executed ``actions`` and re-price the states that now have ``steps`` of them
+        (all of an instance's where ``done``)."""
+        planners = self.labeller.expert.planners
+        for i, queue in enumerate(self._pending):
+            for entry in queue:
+                entry.actions.append(int(actions[i]))
+            while queue and (done[i] or len(queue[0].actions) >= self.steps):
+                self._relabel(planners[i], queue.pop(0))
+
+    def _relabel(self, planner: ClassicalPlanner, entry: _Pending) -> None:
+        if self.buffer.written - entry.written >= self.buffer.capacity:
+            return  # overwritten meanwhile
+        costs = entry.costs.copy()
+        before = costs[entry.actions[0]]
+        costs[entry.actions[0]] = planner.continuation_cost(entry.actions, entry.snapshot)
+        self.relabelled += 1
+        self.raised += bool(costs[entry.actions[0]] > before + 1.0)
+        self.buffer.relabel(entry.index, self.labeller.targets(costs[None], np.array([entry.choice]))[0],
+                            fatal_actions(costs[None], self.fatal_margin)[0])
 
 
 def takeover_mask(costs: np.ndarray, actions: np.ndarray, margin: float) -> np.ndarray:
@@ -134,11 +213,13 @@ class LabelledBuffer:
         self.targets = np.empty((capacity, n_actions), dtype=np.float32)
         self.fatal = np.zeros((capacity, n_actions), dtype=bool)
         self.size = 0
+        self.written = 0
+        """States added so far (overwritten ones included)."""
         self._next = 0
 
-    def add(self, obs: dict[str, np.ndarray], targets: np.ndarray, fatal: np.ndarray | None = None) -> None:
+    def add(self, obs: dict[str, np.ndarray], targets: np.ndarray, fatal: np.ndarray | None = None) -> np.ndarray:
         """Appends a batch of states, their (N, A) target distributions and (N, A) bool fatal actions
-        (:func:`fatal_actions`; None = none marked)."""
+        (:func:`fatal_actions`; None = none marked); returns their (N,) slots."""
         n = len(targets)
         idx = (self._next + np.arange(n)) % self.capacity
         for k, v in obs.items():
@@ -147,6 +228,13 @@ class LabelledBuffer:
         self.fatal[idx] = False if fatal is None else fatal
         self._next = int((self._next + n) % self.capacity)
         self.size = min(self.capacity, self.size + n)
+        self.written += n
+        return idx
+
+    def relabel(self, index: int, target: np.ndarray, fatal: np.ndarray) -> None:
+        """Replace the (A,) target and fatal mask of the state in slot ``index``."""
+        self.targets[index] = target
+        self.fatal[index] = fatal
 
     def sample(self, batch_size: int,
                rng: np.random.Generator) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]:

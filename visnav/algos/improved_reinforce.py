@@ -37,6 +37,7 @@ from visnav.algos.config import CommonConfig
 from visnav.algos.envs import final_observations, finished_episodes, is_visnav, make_vector_env
 from visnav.algos.imitation import (
     ExpertLabeller,
+    HindsightRelabeller,
     LabelledBuffer,
     PhotometricJitter,
     fatal_actions,
@@ -125,6 +126,12 @@ class Config(CommonConfig):
     planner's usual costs). The planner prices "straight now, swerve a moment later" as cheap because it assumes
     it will swerve; a reactive learner that chose straight tends to choose it again, so its choice is priced as
     it would drive it (a cheap stand-in for AggreVaTe's cost of the learner's continuation); 0 = off."""
+    imitation_hindsight_steps: int = 0
+    """> 0: this many learner decisions after each labelled state, the cost of the action the learner took there
+    is replaced, in the replay buffer, by the planner's cost of the learner's actual next decisions followed by
+    the planner's best continuation, and the state's target is rebuilt (AggreVaTe-style: the learner's choice
+    priced by the learner's own continuation, see :class:`visnav.algos.imitation.HindsightRelabeller`); needs
+    the replay buffer; 0 = off."""
     expert_mix_start: float = 0.5
     """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
     falls linearly to 0 over the imitation phase."""
@@ -185,6 +192,11 @@ class Config(CommonConfig):
             raise ConfigError("imitation_first_hold: must be at least 1")
         if self.imitation_learner_hold < 0:
             raise ConfigError("imitation_learner_hold: must not be negative (0 = off)")
+        if self.imitation_hindsight_steps < 0:
+            raise ConfigError("imitation_hindsight_steps: must not be negative (0 = off)")
+        if self.imitation_hindsight_steps and self.imitation_updates == 0 and self.finetune_imitation_coef == 0:
+            raise ConfigError("imitation_hindsight_steps: re-prices the replay buffer, which is only kept with "
+                              "imitation_updates > 0 or finetune_imitation_coef > 0")
         try:
             DecisionRule(self.decision_rule, self.interpolation_smoothing)
         except ValueError as exc:
@@ -239,6 +251,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                                   cfg.imitation_first_hold, cfg.imitation_choice_weight, cfg.imitation_learner_hold)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
+    hindsight = None
+    if buffer is not None and cfg.imitation_hindsight_steps > 0:
+        hindsight = HindsightRelabeller(labeller, buffer, cfg.imitation_hindsight_steps, cfg.imitation_fatal_margin)
     jitter = PhotometricJitter(cfg.imitation_augment, cfg.imitation_rgb_dropout)
     stats: dict[str, Any] = {}
     while step < cfg.total_steps:
@@ -263,7 +278,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 label, target = labeller(logits.argmax(1).numpy())
                 fatal_now = fatal_actions(labeller.costs, cfg.imitation_fatal_margin)
                 if buffer is not None:
-                    buffer.add(obs, target, fatal_now)
+                    slots = buffer.add(obs, target, fatal_now)
+                    if hindsight is not None:
+                        hindsight.begin(slots, label)
                 mixed = rng.random(cfg.num_envs) < beta
                 takeover = takeover_mask(labeller.costs, action.numpy(), cfg.takeover_margin) & ~mixed
                 takeovers += int(takeover.sum())
@@ -274,6 +291,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 targets.append(torch.from_numpy(target))
                 fatal.append(torch.from_numpy(fatal_now))
             obs, reward, terminated, truncated, info = envs.step(action.numpy())
+            if imitating and hindsight is not None:
+                hindsight.step(action.numpy(), terminated | truncated)
             reward = torch.as_tensor(reward, dtype=torch.float32) * cfg.reward_scale
             cut = np.flatnonzero(truncated & ~terminated)
             if cut.size:  # time limit: bootstrap from the value of the true last observation
@@ -326,7 +345,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
                 optimizer.step()
         if labeller is not None and step >= cfg.imitation_steps:
-            labeller = None  # the warm start is over: free the planners (and the replay unless fine-tuning uses it)
+            # the warm start is over: free the planners (and the replay unless fine-tuning uses it)
+            labeller = hindsight = None
             buffer = buffer if cfg.finetune_imitation_coef > 0 else None
 
         # --- bookkeeping ------------------------------------------------------------------------
@@ -337,6 +357,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             agree = (torch.cat(all_logits).argmax(1) == torch.cat(labels)).float().mean()
             stats.update({"losses/imitation_loss": bc_loss, "charts/expert_agreement": agree,
                           "charts/expert_mix": beta, "charts/takeover_rate": takeovers / (cfg.n_steps * cfg.num_envs)})
+            if hindsight is not None and hindsight.relabelled:
+                stats["charts/hindsight_raised"] = hindsight.raised / hindsight.relabelled
         elif buffer is not None and cfg.finetune_imitation_coef > 0:
             stats["losses/imitation_loss"] = bc_loss
         if run.log_due(step):

@@ -25,6 +25,7 @@ import itertools
 import json
 import time
 import weakref
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -158,6 +159,29 @@ class PlannerConfig:
         return replace(self, local=replace(self.local, switch_cost=0.0, warm_start=False))
 
 
+@dataclass(frozen=True)
+class DecisionSnapshot:
+    """A decision's inputs (:meth:`ClassicalPlanner.snapshot`), to price other continuations later.
+
+    Attributes:
+        state: (STATE_COLS,) the robot's rollout state.
+        agents, dynamics: the moving agents the decision considered.
+        standing: whether the robot stood (creep candidates).
+        prev_action: the action its switch cost compared against.
+        world, planning_map, params, goal: the episode's world, its planning map, cost parameters and goal.
+    """
+
+    state: np.ndarray
+    agents: np.ndarray
+    dynamics: np.ndarray
+    standing: bool
+    prev_action: int
+    world: W.World
+    planning_map: PlanningMap
+    params: np.ndarray
+    goal: np.ndarray
+
+
 class _MapCache:
     """Planning maps of recently seen worlds (worlds repeat: fixed seeds, suites, resets)."""
 
@@ -270,7 +294,7 @@ class ClassicalPlanner:
         self._candidates: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
         self._decision: tuple[np.ndarray, np.ndarray, bool, int] | None = None
-        self._held: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray]] = {}
+        self._continuations: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray]] = {}
         self._horizon_steps = 0
 
     # -- binding -----------------------------------------------------------------------------
@@ -296,7 +320,7 @@ class ClassicalPlanner:
         self._end = np.zeros((n_max, STATE_COLS + 1))
         self._escape = local.escape_sequences(sim.robot_cfg.decision_hz)
         self._horizon_steps = horizon_steps
-        self._held = {}
+        self._continuations = {}
         self._start_episode()
 
     def _cost_params(self, sim: BatchSimulator) -> np.ndarray:
@@ -401,40 +425,61 @@ class ClassicalPlanner:
             self._plan = None  # a pursuit segment is re-planned from scratch
         return int(first[best])
 
-    def held_action_cost(self, action: int, hold_steps: int) -> float:
-        """The cost of ``action`` at the last decision's state when it is held ``hold_steps`` decision
-        steps before any continuation (same candidates, costs and recoverability check as the decision,
-        only with a longer first segment).
-
-        It prices an action by what follows when the agent keeps doing it for a while instead of
-        correcting at once, e.g. a learner that puts off a swerve (a reaction delay). Call it after
-        :meth:`act`, before the simulator steps.
-        """
+    def snapshot(self) -> DecisionSnapshot:
+        """What :meth:`continuation_cost` needs of the last decision's state, kept after the simulator
+        moves on (also past the end of the episode)."""
         if self._decision is None:
             raise RuntimeError("call act() first")
-        if not 0 <= action < N_ACTIONS:
-            raise ValueError(f"action must be in 0..{N_ACTIONS - 1}, got {action}")
-        sim, i, pmap, cfg = self._sim, self._index, self._map, self.config.local
         agents, dyn, standing, prev_action = self._decision
-        key = (int(action), int(hold_steps), standing)
-        if key not in self._held:
-            codes, steps = candidate_sequences(self._horizon_steps, hold_steps, cfg.second_steps, standing)
-            keep = codes[:, 0] == action
-            self._held[key] = (np.ascontiguousarray(codes[keep]), np.ascontiguousarray(steps[keep]))
-        sequences, segments = self._held[key]
-        n = len(sequences)
+        return DecisionSnapshot(self._state.copy(), agents, dyn, standing, prev_action, self._world, self._map,
+                                self._params, self._sim.worlds.goal[self._index].copy())
+
+    def continuation_cost(self, actions: Sequence[int], snapshot: DecisionSnapshot | None = None) -> float:
+        """The cost of driving ``actions`` (one per decision step) from a decision's state, then the best of
+        the planner's usual continuations (the same candidates, costs and recoverability check as a decision
+        whose first segment is this prefix).
+
+        It prices a first action by what an agent other than the planner does next: ``[a] * k`` is ``a``
+        held k steps (a learner that puts off a correction), the actions a learner actually drove after
+        that state give its cost under the learner's own continuation (AggreVaTe's cost-to-go of the
+        learner, with the planner taking over after the prefix).
+
+        Args:
+            actions: the prefix, first action first (values 0–5); cut to the horizon less 2 steps.
+            snapshot: the decision (:meth:`snapshot`); None = the last one, before the simulator steps.
+        """
+        snap = self.snapshot() if snapshot is None else snapshot
+        prefix = np.asarray(actions, dtype=np.int64).reshape(-1)
+        if prefix.size == 0 or prefix.min() < 0 or prefix.max() >= N_ACTIONS:
+            raise ValueError(f"actions must be a non-empty sequence of values in 0..{N_ACTIONS - 1}, got {prefix}")
+        sim, i, cfg, pmap = self._sim, self._index, self.config.local, snap.planning_map
+        prefix = prefix[: max(1, self._horizon_steps - 2)]
+        key = (int(prefix[0]), len(prefix), snap.standing)
+        if key not in self._continuations:
+            codes, steps = candidate_sequences(self._horizon_steps, len(prefix), cfg.second_steps, snap.standing)
+            keep = codes[:, 0] == prefix[0]
+            self._continuations[key] = (codes[keep, 1:], steps[keep, 1:])
+        tail_codes, tail_steps = self._continuations[key]
+        n = len(tail_codes)
+        sequences = np.concatenate([np.broadcast_to(prefix, (n, len(prefix))), tail_codes], axis=1)
+        segments = np.concatenate([np.ones((n, len(prefix)), dtype=np.int64), tail_steps], axis=1)
         cost, hit, trapped, end = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, STATE_COLS + 1))
         wb = sim.worlds
+        if wb.worlds[i] is snap.world:
+            tracks, track_n = wb.tracks[i], wb.track_n[i]
+        else:  # the episode has ended since: rebuild the agents' tracks of that world
+            tracks, track_n = W.track_table(snap.world)
         evaluate_sequences(
-            self._state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents),
-            wb.tracks[i], wb.track_n[i], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0],
-            pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
-            pmap.lookahead, wb.goal[i], self._params, cost, hit, end,
+            snap.state, sim.phys, self._wheel_table, np.ascontiguousarray(sequences), segments, snap.agents,
+            snap.dynamics, len(snap.agents), tracks, track_n, pmap.kerb_clearance, pmap.static_clearance,
+            pmap.origin[0], pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1],
+            pmap.cost_cell, pmap.lookahead, snap.goal, snap.params, cost, hit, end,
         )
-        cost += cfg.switch_cost * (action != prev_action) + cfg.steer_cost * abs(ACTION_STEER_DEG[action]) / 30.0
+        first = int(prefix[0])
+        cost += cfg.switch_cost * (first != snap.prev_action) + cfg.steer_cost * abs(ACTION_STEER_DEG[first]) / 30.0
         best = choose(cost, end, sim.phys, self._wheel_table, self._escape[0], self._escape[1], pmap.kerb_clearance,
                       pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell, pmap.lookahead,
-                      pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, wb.goal[i], self._params, trapped)
+                      pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, snap.goal, snap.params, trapped)
         return float(cost[best])
 
     def _nearby_agents(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
@@ -554,9 +599,15 @@ class BatchExpert:
         return np.stack([p.last_action_costs for p in self._planners])
 
     def held_action_costs(self, actions: np.ndarray, hold_steps: int) -> np.ndarray:
-        """(N,) every instance's :meth:`ClassicalPlanner.held_action_cost` of its ``actions[i]`` at its last
-        decision."""
-        return np.array([p.held_action_cost(int(a), hold_steps) for p, a in zip(self._planners, actions, strict=True)])
+        """(N,) every instance's :meth:`ClassicalPlanner.continuation_cost` of holding its ``actions[i]``
+        ``hold_steps`` decision steps from its last decision."""
+        return np.array([p.continuation_cost([int(a)] * hold_steps)
+                         for p, a in zip(self._planners, actions, strict=True)])
+
+    @property
+    def planners(self) -> list[ClassicalPlanner]:
+        """The per-instance planners (instance i's is ``planners[i]``)."""
+        return self._planners
 
 
 def is_deadlocked(target: Any, index: int = 0) -> bool:

@@ -141,12 +141,7 @@ class WorldBatch:
         self.obs_n[i] = m
         self.obstacles_init[i, :m] = world.obstacles
         self.dynamics_init[i, :m] = world.dynamics
-        self.track_n[i] = 0
-        for k, track in enumerate(world.tracks):
-            if len(track) > MAX_PATH:
-                raise ValueError(f"track {k} has {len(track)} points, capacity is {MAX_PATH}")
-            self.tracks[i, k, : len(track)] = track
-            self.track_n[i, k] = len(track)
+        self.tracks[i], self.track_n[i] = track_table(world)
         self.raster[i, : h * w] = world.raster.ravel()
         self.raster_meta[i] = (world.raster_origin[0], world.raster_origin[1], world.cell, w, h)
         self.goal[i] = world.goal
@@ -158,3 +153,23 @@ class WorldBatch:
         """Put moving agents of slot ``i`` back to their start state."""
         self.obstacles[i] = self.obstacles_init[i]
         self.dynamics[i] = self.dynamics_init[i]
+
+
+def track_table(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """``(tracks, track_n)``: the agents' tracks of ``world`` as fixed-capacity arrays
+    ((MAX_TRACKS, MAX_PATH, 4) polylines and (MAX_TRACKS,) int64 point counts), the layout of
+    :attr:`WorldBatch.tracks`.
+
+    Raises:
+        ValueError: more tracks or points than the capacity.
+    """
+    if len(world.tracks) > MAX_TRACKS:
+        raise ValueError("too many roads or tracks for the batch capacity")
+    tracks = np.zeros((MAX_TRACKS, MAX_PATH, 4))
+    track_n = np.zeros(MAX_TRACKS, dtype=np.int64)
+    for k, track in enumerate(world.tracks):
+        if len(track) > MAX_PATH:
+            raise ValueError(f"track {k} has {len(track)} points, capacity is {MAX_PATH}")
+        tracks[k, : len(track)] = track
+        track_n[k] = len(track)
+    return tracks, track_n
