@@ -81,6 +81,12 @@ imitation_coef: 1.0
 # action over this temperature (cost units: a near-tie is ~0.05, a predicted collision ~1000), which spreads
 # near-ties and tells the actor which actions are fatal.
 imitation_temperature: 0.0
+# With soft targets, the share of each imitation target put on the action the planner chose: ``(1 −
+# w)·softmax(costs) + w·one-hot(choice)``. Where the first-action costs nearly tie (straight against a slight
+# turn), the soft target splits evenly and the learner's arg-max keeps driving straight while the planner, held
+# by its hysteresis, drifts aside for many decisions in a row; the choice breaks such ties its way. 0 = soft
+# targets only.
+imitation_choice_weight: 0.0
 # Weight of an unlikelihood term ``−log(1 − π(fatal))`` beside every imitation cross-entropy, where the fatal
 # actions of a state are those the planner costs more than ``imitation_fatal_margin`` above its cheapest (a
 # predicted collision or trap): the cross-entropy alone leaves real mass on a fatal action wherever it is near-
@@ -98,6 +104,18 @@ imitation_memoryless: false
 # keeps it for a while: a swerve the learner starts late, or an action that stays safe only if an exact
 # correction follows at once, then costs more.
 imitation_first_hold: 2
+# > 0: the cost of the learner's own greedy action in each labelled state is that of holding it
+# ``imitation_first_hold`` + this many decision steps before any continuation (the other actions keep the
+# planner's usual costs). The planner prices "straight now, swerve a moment later" as cheap because it assumes
+# it will swerve; a reactive learner that chose straight tends to choose it again, so its choice is priced as it
+# would drive it (a cheap stand-in for AggreVaTe's cost of the learner's continuation); 0 = off.
+imitation_learner_hold: 0
+# > 0: this many learner decisions after each labelled state, the cost of the action the learner took there is
+# replaced, in the replay buffer, by the planner's cost of the learner's actual next decisions followed by the
+# planner's best continuation, and the state's target is rebuilt (AggreVaTe-style: the learner's choice priced
+# by the learner's own continuation, see :class:`visnav.algos.imitation.HindsightRelabeller`); needs the replay
+# buffer; 0 = off.
+imitation_hindsight_steps: 0
 # DAgger β at the start: probability that the planner's action is executed instead of the policy's; falls
 # linearly to 0 over the imitation phase.
 expert_mix_start: 0.5
