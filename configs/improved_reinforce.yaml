@@ -104,12 +104,6 @@ imitation_memoryless: false
 # keeps it for a while: a swerve the learner starts late, or an action that stays safe only if an exact
 # correction follows at once, then costs more.
 imitation_first_hold: 2
-# > 0: the cost of the learner's own greedy action in each labelled state is that of holding it
-# ``imitation_first_hold`` + this many decision steps before any continuation (the other actions keep the
-# planner's usual costs). The planner prices "straight now, swerve a moment later" as cheap because it assumes
-# it will swerve; a reactive learner that chose straight tends to choose it again, so its choice is priced as it
-# would drive it (a cheap stand-in for AggreVaTe's cost of the learner's continuation); 0 = off.
-imitation_learner_hold: 0
 # > 0: this many learner decisions after each labelled state, the cost of the action the learner took there is
 # replaced, in the replay buffer, by the planner's cost of the learner's actual next decisions followed by the
 # planner's best continuation, and the state's target is rebuilt (AggreVaTe-style: the learner's choice priced

@@ -208,33 +208,6 @@ def test_labeller_with_a_longer_first_hold_prices_actions_as_that_planner_does()
     assert differs > 10  # the hold changes the prices, it is not ignored
 
 
-def test_learner_hold_prices_only_the_learners_action_and_as_a_held_planner_does():
-    envs = make_vector_env("VisNav-Curve-v0", 2, FAST_ENV)
-    envs.reset(seed=4)
-    plain, held = ExpertLabeller(envs, temperature=0.15), ExpertLabeller(envs, temperature=0.15, learner_hold=4)
-    rng = np.random.default_rng(0)
-    raised = 0
-    for _ in range(40):
-        learner = rng.integers(0, 6, size=2)
-        labels, _ = plain()
-        held_labels, targets = held(learner)
-        np.testing.assert_array_equal(held_labels, labels)  # the decision itself is unchanged
-        others = np.ones((2, 6), dtype=bool)
-        others[np.arange(2), learner] = False
-        np.testing.assert_array_equal(held.costs[others], plain.costs[others])
-        for i in range(2):  # the learner's action: the cost with a first segment of 2 + 4 decision steps
-            assert held.costs[i, learner[i]] == pytest.approx(
-                held.expert.planners[i].continuation_cost([int(learner[i])] * 6))
-        raised += int((held.costs[np.arange(2), learner] > plain.costs[np.arange(2), learner] + 0.05).sum())
-        np.testing.assert_allclose(targets, soft_targets(held.costs, 0.15), rtol=1e-6)
-        envs.step(labels)
-    assert raised > 10  # holding a turn or a stop for 0.4 s costs more than correcting at once
-    _, targets = held()  # without the learner's actions: the plain labels
-    np.testing.assert_allclose(targets, soft_targets(held.costs, 0.15), rtol=1e-6)
-    with pytest.raises(ConfigError, match="imitation_learner_hold"):
-        train("improved-reinforce", "/nonexistent/never", imitation_learner_hold=-1)
-
-
 def test_continuation_cost_of_the_usual_hold_is_the_decisions_cost_of_its_choice():
     from dataclasses import replace
 

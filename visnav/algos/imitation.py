@@ -47,10 +47,6 @@ class ExpertLabeller:
         choice_weight: with soft targets, the share of the target put on the action the planner chose
             (``(1 − w)·softmax + w·one-hot``): where first-action costs nearly tie, the planner's choice,
             kept over decisions by its hysteresis, breaks the tie the way it drives; 0 = soft targets only.
-        learner_hold: > 0: the learner's own greedy action (passed to :meth:`__call__`) is priced as held
-            ``first_hold + learner_hold`` decision steps before any continuation, the other actions as
-            usual: the cost of a choice if the learner keeps it instead of correcting at once (a cheap
-            stand-in for pricing the learner's own continuation, AggreVaTe-style); 0 = off.
 
     Raises:
         ConfigError: the env is not visnav's native vector env, the temperature is negative or the
@@ -58,7 +54,7 @@ class ExpertLabeller:
     """
 
     def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False, first_hold: int = 2,
-                 choice_weight: float = 0.0, learner_hold: int = 0) -> None:
+                 choice_weight: float = 0.0) -> None:
         from dataclasses import replace
 
         from visnav.algos.planner import BatchExpert, PlannerConfig
@@ -70,29 +66,18 @@ class ExpertLabeller:
             raise ConfigError("imitation_temperature: must not be negative")
         if not 0.0 <= choice_weight <= 1.0:
             raise ConfigError(f"imitation_choice_weight: {choice_weight} is outside [0, 1]")
-        if learner_hold < 0:
-            raise ConfigError("imitation_learner_hold: must not be negative (0 = off)")
         self.sim = sim
         self.choice_weight = choice_weight
-        self.held_steps = first_hold + learner_hold if learner_hold > 0 else 0
         config = PlannerConfig().memoryless() if memoryless else PlannerConfig()
         self.expert = BatchExpert(replace(config, local=replace(config.local, first_steps=first_hold)))
         self.temperature = temperature
         self.costs: np.ndarray | None = None  # (N, 6) planner costs of the last call
 
-    def __call__(self, learner_actions: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self) -> tuple[np.ndarray, np.ndarray]:
         """``(actions, targets)``: (N,) int64 planner actions and (N, 6) float32 target distributions.
-        The planner's (N, 6) per-action costs of the same decision are kept in :attr:`costs`.
-
-        Args:
-            learner_actions: (N,) the learner's greedy actions in these states; with ``learner_hold`` their
-                costs are the held ones.
-        """
+        The planner's (N, 6) per-action costs of the same decision are kept in :attr:`costs`."""
         actions = self.expert.actions(self.sim)
         self.costs = self.expert.action_costs()
-        if self.held_steps and learner_actions is not None:
-            rows = np.arange(len(actions))
-            self.costs[rows, learner_actions] = self.expert.held_action_costs(learner_actions, self.held_steps)
         return actions, self.targets(self.costs, actions)
 
     def targets(self, costs: np.ndarray, actions: np.ndarray) -> np.ndarray:

@@ -120,12 +120,6 @@ class Config(CommonConfig):
     (its ``first_steps``; 2 = the planner as it drives). Longer holds price an action by what happens when the
     learner keeps it for a while: a swerve the learner starts late, or an action that stays safe only if an
     exact correction follows at once, then costs more."""
-    imitation_learner_hold: int = 0
-    """> 0: the cost of the learner's own greedy action in each labelled state is that of holding it
-    ``imitation_first_hold`` + this many decision steps before any continuation (the other actions keep the
-    planner's usual costs). The planner prices "straight now, swerve a moment later" as cheap because it assumes
-    it will swerve; a reactive learner that chose straight tends to choose it again, so its choice is priced as
-    it would drive it (a cheap stand-in for AggreVaTe's cost of the learner's continuation); 0 = off."""
     imitation_hindsight_steps: int = 0
     """> 0: this many learner decisions after each labelled state, the cost of the action the learner took there
     is replaced, in the replay buffer, by the planner's cost of the learner's actual next decisions followed by
@@ -190,8 +184,6 @@ class Config(CommonConfig):
             raise ConfigError(f"imitation_choice_weight: {self.imitation_choice_weight} is outside [0, 1]")
         if self.imitation_first_hold < 1:
             raise ConfigError("imitation_first_hold: must be at least 1")
-        if self.imitation_learner_hold < 0:
-            raise ConfigError("imitation_learner_hold: must not be negative (0 = off)")
         if self.imitation_hindsight_steps < 0:
             raise ConfigError("imitation_hindsight_steps: must not be negative (0 = off)")
         if self.imitation_hindsight_steps and self.imitation_updates == 0 and self.finetune_imitation_coef == 0:
@@ -248,7 +240,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     labeller = None
     if cfg.imitation_steps > step:
         labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless,
-                                  cfg.imitation_first_hold, cfg.imitation_choice_weight, cfg.imitation_learner_hold)
+                                  cfg.imitation_first_hold, cfg.imitation_choice_weight)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     hindsight = None
@@ -275,7 +267,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             if explore.any():
                 action = torch.where(explore, torch.from_numpy(rng.integers(0, n_actions, cfg.num_envs)), action)
             if imitating:
-                label, target = labeller(logits.argmax(1).numpy())
+                label, target = labeller()
                 fatal_now = fatal_actions(labeller.costs, cfg.imitation_fatal_margin)
                 if buffer is not None:
                     slots = buffer.add(obs, target, fatal_now)

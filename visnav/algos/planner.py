@@ -598,12 +598,6 @@ class BatchExpert:
         """(N, 6) every instance's :attr:`ClassicalPlanner.last_action_costs` of its last decision."""
         return np.stack([p.last_action_costs for p in self._planners])
 
-    def held_action_costs(self, actions: np.ndarray, hold_steps: int) -> np.ndarray:
-        """(N,) every instance's :meth:`ClassicalPlanner.continuation_cost` of holding its ``actions[i]``
-        ``hold_steps`` decision steps from its last decision."""
-        return np.array([p.continuation_cost([int(a)] * hold_steps)
-                         for p, a in zip(self._planners, actions, strict=True)])
-
     @property
     def planners(self) -> list[ClassicalPlanner]:
         """The per-instance planners (instance i's is ``planners[i]``)."""
