@@ -164,7 +164,7 @@ def track_table(world: World) -> tuple[np.ndarray, np.ndarray]:
         ValueError: more tracks or points than the capacity.
     """
     if len(world.tracks) > MAX_TRACKS:
-        raise ValueError("too many roads or tracks for the batch capacity")
+        raise ValueError(f"{len(world.tracks)} tracks, capacity is {MAX_TRACKS}")
     tracks = np.zeros((MAX_TRACKS, MAX_PATH, 4))
     track_n = np.zeros(MAX_TRACKS, dtype=np.int64)
     for k, track in enumerate(world.tracks):
