@@ -110,10 +110,6 @@ imitation_first_hold: 2
 # by the learner's own continuation, see :class:`visnav.algos.imitation.HindsightRelabeller`); needs the replay
 # buffer; 0 = off.
 imitation_hindsight_steps: 0
-# With ``imitation_hindsight_steps``: extra copies put into the replay buffer of each re-priced state where the
-# cost of the learner's action rose by more than 1 cost unit (its own continuation was much worse than the
-# planner's label said: a few percent of the states, most of them shortly before a failure); 0 = none.
-imitation_hindsight_repeat: 0
 # DAgger β at the start: probability that the planner's action is executed instead of the policy's; falls
 # linearly to 0 over the imitation phase.
 expert_mix_start: 0.5

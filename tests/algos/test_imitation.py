@@ -248,45 +248,19 @@ def test_buffer_add_returns_the_slots_and_relabel_replaces_one_states_target():
     np.testing.assert_array_equal(buffer.targets[1], _onehot([2])[0])  # the others are untouched
 
 
-def test_buffer_duplicate_appends_copies_of_one_state():
-    buffer = LabelledBuffer(6, _batch([0]), n_actions=8)
-    buffer.add(_batch([1, 2]), _onehot([1, 2]), np.eye(8, dtype=bool)[[3, 4]])
-    buffer.duplicate(1, 3)
-    assert buffer.written == 5 and buffer.size == 5
-    for slot in (2, 3, 4):
-        for key in buffer.obs:
-            np.testing.assert_array_equal(buffer.obs[key][slot], buffer.obs[key][1])
-        np.testing.assert_array_equal(buffer.targets[slot], _onehot([2])[0])
-        np.testing.assert_array_equal(buffer.fatal[slot], np.eye(8, dtype=bool)[4])
-
-
-def test_hindsight_repeat_adds_copies_of_the_raised_states_only():
-    buffer, _, expected, hindsight, _, slots = _drive_with_hindsight(steps=8, action=4, n_steps=14, repeat=2)
-    assert hindsight.raised > 0
-    assert buffer.written == 2 * 14 + 2 * hindsight.raised
-    copies = np.setdiff1d(np.arange(buffer.written), slots)
-    assert len(copies) == 2 * hindsight.raised
-    # every copy is a re-priced state of a learner driving into the kerb: no mass on the crash
-    assert (buffer.targets[copies, 4] < 0.05).all()
-    assert any(np.allclose(buffer.targets[copies[0]], t, atol=1e-6) for t in expected.values())
-    with pytest.raises(ConfigError, match="imitation_hindsight_repeat"):
-        train("improved-reinforce", "/nonexistent/never", imitation_hindsight_repeat=-1)
-
-
-def _drive_with_hindsight(steps: int, action: int, n_steps: int, repeat: int = 0):
+def _drive_with_hindsight(steps: int, action: int, n_steps: int):
     from visnav.algos.imitation import HindsightRelabeller
 
     envs = make_vector_env("VisNav-Curve-v0", 2, FAST_ENV)
     obs, _ = envs.reset(seed=1)
     labeller = ExpertLabeller(envs, temperature=0.15)
     buffer = LabelledBuffer(1000, obs, 6)
-    hindsight = HindsightRelabeller(labeller, buffer, steps, fatal_margin=250.0, repeat=repeat)
-    original, expected, done_any, all_slots = [], {}, False, []
+    hindsight = HindsightRelabeller(labeller, buffer, steps, fatal_margin=250.0)
+    original, expected, done_any = [], {}, False
     pending: list[tuple[list[int], object, np.ndarray, np.ndarray, list[int]]] = []
     for _ in range(n_steps):
         labels, targets = labeller()
         slots = buffer.add(obs, targets)
-        all_slots += slots.tolist()
         hindsight.begin(slots, labels)
         original.append(targets.copy())
         for i in range(2):
@@ -306,13 +280,13 @@ def _drive_with_hindsight(steps: int, action: int, n_steps: int, repeat: int = 0
             repriced = costs.copy()
             repriced[action] = labeller.expert.planners[i].continuation_cost(actions[:steps], snapshot)
             expected[slot[0]] = labeller.targets(repriced[None], choice)[0]
-    return buffer, np.concatenate(original), expected, hindsight, done_any, np.array(all_slots)
+    return buffer, np.concatenate(original), expected, hindsight, done_any
 
 
 def test_hindsight_reprices_the_learners_action_by_its_own_next_decisions():
     # the learner steers hard right on a left curve: the planner would correct at once, so its label
     # gives that action some mass; priced with the learner's own next 8 decisions it is a kerb collision
-    buffer, original, expected, hindsight, done_any, _ = _drive_with_hindsight(steps=8, action=4, n_steps=14)
+    buffer, original, expected, hindsight, done_any = _drive_with_hindsight(steps=8, action=4, n_steps=14)
     assert not done_any
     assert hindsight.relabelled == 2 * (14 - 8 + 1)
     for slot, target in expected.items():
@@ -328,7 +302,7 @@ def test_hindsight_reprices_the_learners_action_by_its_own_next_decisions():
 def test_hindsight_reprices_an_ended_episodes_states_with_the_decisions_it_had():
     from visnav.sim import world as W
 
-    _, _, _, hindsight, done_any, _ = _drive_with_hindsight(steps=30, action=4, n_steps=40)
+    buffer, original, _, hindsight, done_any = _drive_with_hindsight(steps=30, action=4, n_steps=40)
     assert done_any  # hard right runs off the road: the episode ends before 30 decisions
     assert hindsight.relabelled > 0 and hindsight.raised > 0
     envs = make_vector_env("VisNav-Curve-v0", 1, FAST_ENV)

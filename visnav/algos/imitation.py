@@ -122,21 +122,12 @@ class HindsightRelabeller:
         buffer: the replay buffer holding the labelled states.
         steps: learner decisions per re-pricing (≥ 1).
         fatal_margin: the :func:`fatal_actions` margin of the rebuilt fatal masks.
-        repeat: extra copies of a re-priced state put into the buffer where the cost of the learner's
-            action rose by more than :attr:`RAISE` (those are rare among the replayed states).
     """
 
-    RAISE = 1.0
-    """Cost units by which a re-priced action must rise to count as raised (near-ties are ~0.05)."""
-
-    def __init__(self, labeller: ExpertLabeller, buffer: LabelledBuffer, steps: int, fatal_margin: float,
-                 repeat: int = 0) -> None:
+    def __init__(self, labeller: ExpertLabeller, buffer: LabelledBuffer, steps: int, fatal_margin: float) -> None:
         if steps < 1:
             raise ConfigError("imitation_hindsight_steps: must be at least 1 (0 = off)")
-        if repeat < 0:
-            raise ConfigError("imitation_hindsight_repeat: must not be negative")
         self.labeller, self.buffer, self.steps, self.fatal_margin = labeller, buffer, steps, fatal_margin
-        self.repeat = repeat
         self._pending: list[list[_Pending]] = []
         self.relabelled = 0
         self.raised = 0
@@ -166,13 +157,10 @@ class HindsightRelabeller:
         costs = entry.costs.copy()
         before = costs[entry.actions[0]]
         costs[entry.actions[0]] = planner.continuation_cost(entry.actions, entry.snapshot)
-        raised = bool(costs[entry.actions[0]] > before + self.RAISE)
         self.relabelled += 1
-        self.raised += raised
+        self.raised += bool(costs[entry.actions[0]] > before + 1.0)
         self.buffer.relabel(entry.index, self.labeller.targets(costs[None], np.array([entry.choice]))[0],
                             fatal_actions(costs[None], self.fatal_margin)[0])
-        if raised and self.repeat:
-            self.buffer.duplicate(entry.index, self.repeat)
 
 
 def takeover_mask(costs: np.ndarray, actions: np.ndarray, margin: float) -> np.ndarray:
@@ -227,12 +215,6 @@ class LabelledBuffer:
         self.size = min(self.capacity, self.size + n)
         self.written += n
         return idx
-
-    def duplicate(self, index: int, times: int) -> None:
-        """Append ``times`` copies of the state in slot ``index`` (with its target and fatal mask)."""
-        self.add({k: np.repeat(v[index : index + 1], times, axis=0) for k, v in self.obs.items()},
-                 np.repeat(self.targets[index : index + 1], times, axis=0),
-                 np.repeat(self.fatal[index : index + 1], times, axis=0))
 
     def relabel(self, index: int, target: np.ndarray, fatal: np.ndarray) -> None:
         """Replace the (A,) target and fatal mask of the state in slot ``index``."""

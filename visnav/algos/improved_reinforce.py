@@ -126,10 +126,6 @@ class Config(CommonConfig):
     the planner's best continuation, and the state's target is rebuilt (AggreVaTe-style: the learner's choice
     priced by the learner's own continuation, see :class:`visnav.algos.imitation.HindsightRelabeller`); needs
     the replay buffer; 0 = off."""
-    imitation_hindsight_repeat: int = 0
-    """With ``imitation_hindsight_steps``: extra copies put into the replay buffer of each re-priced state where
-    the cost of the learner's action rose by more than 1 cost unit (its own continuation was much worse than the
-    planner's label said: a few percent of the states, most of them shortly before a failure); 0 = none."""
     expert_mix_start: float = 0.5
     """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
     falls linearly to 0 over the imitation phase."""
@@ -190,8 +186,6 @@ class Config(CommonConfig):
             raise ConfigError("imitation_first_hold: must be at least 1")
         if self.imitation_hindsight_steps < 0:
             raise ConfigError("imitation_hindsight_steps: must not be negative (0 = off)")
-        if self.imitation_hindsight_repeat < 0:
-            raise ConfigError("imitation_hindsight_repeat: must not be negative")
         if self.imitation_hindsight_steps and self.imitation_updates == 0 and self.finetune_imitation_coef == 0:
             raise ConfigError("imitation_hindsight_steps: re-prices the replay buffer, which is only kept with "
                               "imitation_updates > 0 or finetune_imitation_coef > 0")
@@ -251,8 +245,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     hindsight = None
     if buffer is not None and cfg.imitation_hindsight_steps > 0:
-        hindsight = HindsightRelabeller(labeller, buffer, cfg.imitation_hindsight_steps, cfg.imitation_fatal_margin,
-                                        cfg.imitation_hindsight_repeat)
+        hindsight = HindsightRelabeller(labeller, buffer, cfg.imitation_hindsight_steps, cfg.imitation_fatal_margin)
     jitter = PhotometricJitter(cfg.imitation_augment, cfg.imitation_rgb_dropout)
     stats: dict[str, Any] = {}
     while step < cfg.total_steps:
