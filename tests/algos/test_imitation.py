@@ -248,38 +248,39 @@ def test_buffer_add_returns_the_slots_and_relabel_replaces_one_states_target():
     np.testing.assert_array_equal(buffer.targets[1], _onehot([2])[0])  # the others are untouched
 
 
-def _drive_with_hindsight(steps: int, action: int, n_steps: int):
+def _drive_with_hindsight(steps: int, action: int, n_steps: int, capacity: int = 1000):
+    """Two instances steer ``action`` for ``n_steps`` decisions with labels and hindsight re-pricing; returns
+    the buffer, the targets as labelled (in write order), the expected re-priced target of every state whose
+    ``steps`` decisions came in (by slot), the relabeller and whether an episode ended."""
     from visnav.algos.imitation import HindsightRelabeller
 
     envs = make_vector_env("VisNav-Curve-v0", 2, FAST_ENV)
     obs, _ = envs.reset(seed=1)
     labeller = ExpertLabeller(envs, temperature=0.15)
-    buffer = LabelledBuffer(1000, obs, 6)
+    buffer = LabelledBuffer(capacity, obs, 6)
     hindsight = HindsightRelabeller(labeller, buffer, steps, fatal_margin=250.0)
     original, expected, done_any = [], {}, False
-    pending: list[tuple[list[int], object, np.ndarray, np.ndarray, list[int]]] = []
+    labelled = []  # (slot, instance, snapshot, costs, planner's choice, decisions since)
     for _ in range(n_steps):
         labels, targets = labeller()
         slots = buffer.add(obs, targets)
-        hindsight.begin(slots, labels)
+        hindsight.begin(labels)
         original.append(targets.copy())
         for i in range(2):
-            pending.append(([int(slots[i])], labeller.expert.planners[i].snapshot(), labeller.costs[i].copy(),
-                            np.array([labels[i]]), []))
+            labelled.append((int(slots[i]), i, labeller.expert.planners[i].snapshot(), labeller.costs[i].copy(),
+                             int(labels[i]), []))
         executed = np.full(2, action)
         obs, _, terminated, truncated, _ = envs.step(executed)
         done = terminated | truncated
         done_any |= bool(done.any())
         hindsight.step(executed, done)
-        for entry in pending:
-            entry[4].append(action)
-    # the expected re-pricing of the states whose k decisions are in (the oldest of each instance)
-    for slot, snapshot, costs, choice, actions in pending[: 2 * (n_steps - steps)]:
+        for entry in labelled:
+            entry[5].append(action)
+    for slot, i, snapshot, costs, choice, actions in labelled:
         if len(actions) >= steps and not done_any:
-            i = slot[0] % 2
             repriced = costs.copy()
             repriced[action] = labeller.expert.planners[i].continuation_cost(actions[:steps], snapshot)
-            expected[slot[0]] = labeller.targets(repriced[None], choice)[0]
+            expected[slot] = labeller.targets(repriced[None], np.array([choice]))[0]
     return buffer, np.concatenate(original), expected, hindsight, done_any
 
 
@@ -297,6 +298,14 @@ def test_hindsight_reprices_the_learners_action_by_its_own_next_decisions():
     assert hindsight.raised > 0
     untouched = np.arange(2 * (14 - 8 + 1), 28)  # the newest states still wait for their decisions
     np.testing.assert_array_equal(buffer.targets[untouched], original[untouched])
+
+
+def test_hindsight_skips_states_overwritten_in_the_buffer_meanwhile():
+    # 2 instances, room for 3 states: the first decision's state of instance 0 is overwritten by the
+    # second decision's state of instance 1 before its 2 decisions are in; instance 1's is not
+    buffer, original, _, hindsight, _ = _drive_with_hindsight(steps=2, action=4, n_steps=2, capacity=3)
+    assert hindsight.relabelled == 1
+    np.testing.assert_array_equal(buffer.targets[0], original[3])  # the newer state's target is untouched
 
 
 def test_hindsight_reprices_an_ended_episodes_states_with_the_decisions_it_had():

@@ -96,8 +96,8 @@ class ExpertLabeller:
 class _Pending:
     """A labelled state waiting for the learner's next decisions (see :class:`HindsightRelabeller`)."""
 
-    index: int
-    written: int
+    position: int
+    """The state's place in the buffer's write order (its slot is ``position % capacity``)."""
     snapshot: DecisionSnapshot
     costs: np.ndarray
     choice: int
@@ -132,14 +132,16 @@ class HindsightRelabeller:
         self.relabelled = 0
         self.raised = 0
 
-    def begin(self, indices: np.ndarray, actions: np.ndarray) -> None:
-        """Remember the states just labelled (their buffer ``indices`` and the planner's chosen ``actions``)."""
+    def begin(self, actions: np.ndarray) -> None:
+        """Remember the states just labelled and added to the buffer (the last ``len(actions)`` written, one
+        per instance) with the planner's chosen ``actions``."""
         planners = self.labeller.expert.planners
-        while len(self._pending) < len(indices):
+        while len(self._pending) < len(actions):
             self._pending.append([])
-        for i, (index, choice) in enumerate(zip(indices, actions, strict=True)):
-            self._pending[i].append(_Pending(int(index), self.buffer.written, planners[i].snapshot(),
-                                             self.labeller.costs[i].copy(), int(choice), []))
+        first = self.buffer.written - len(actions)
+        for i, choice in enumerate(actions):
+            self._pending[i].append(_Pending(first + i, planners[i].snapshot(), self.labeller.costs[i].copy(),
+                                             int(choice), []))
 
     def step(self, actions: np.ndarray, done: np.ndarray) -> None:
         """Record the learner's executed ``actions`` and re-price the states that now have ``steps`` of them
@@ -152,14 +154,15 @@ class HindsightRelabeller:
                 self._relabel(planners[i], queue.pop(0))
 
     def _relabel(self, planner: ClassicalPlanner, entry: _Pending) -> None:
-        if self.buffer.written - entry.written >= self.buffer.capacity:
+        if self.buffer.written - entry.position > self.buffer.capacity:
             return  # overwritten meanwhile
         costs = entry.costs.copy()
         before = costs[entry.actions[0]]
         costs[entry.actions[0]] = planner.continuation_cost(entry.actions, entry.snapshot)
         self.relabelled += 1
         self.raised += bool(costs[entry.actions[0]] > before + 1.0)
-        self.buffer.relabel(entry.index, self.labeller.targets(costs[None], np.array([entry.choice]))[0],
+        target = self.labeller.targets(costs[None], np.array([entry.choice]))[0]
+        self.buffer.relabel(entry.position % self.buffer.capacity, target,
                             fatal_actions(costs[None], self.fatal_margin)[0])
 
 

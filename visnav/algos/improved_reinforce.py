@@ -270,9 +270,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 label, target = labeller()
                 fatal_now = fatal_actions(labeller.costs, cfg.imitation_fatal_margin)
                 if buffer is not None:
-                    slots = buffer.add(obs, target, fatal_now)
+                    buffer.add(obs, target, fatal_now)
                     if hindsight is not None:
-                        hindsight.begin(slots, label)
+                        hindsight.begin(label)
                 mixed = rng.random(cfg.num_envs) < beta
                 takeover = takeover_mask(labeller.costs, action.numpy(), cfg.takeover_margin) & ~mixed
                 takeovers += int(takeover.sum())
@@ -282,9 +282,10 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 labels.append(label)
                 targets.append(torch.from_numpy(target))
                 fatal.append(torch.from_numpy(fatal_now))
-            obs, reward, terminated, truncated, info = envs.step(action.numpy())
+            executed = action.numpy()
+            obs, reward, terminated, truncated, info = envs.step(executed)
             if imitating and hindsight is not None:
-                hindsight.step(action.numpy(), terminated | truncated)
+                hindsight.step(executed, terminated | truncated)
             reward = torch.as_tensor(reward, dtype=torch.float32) * cfg.reward_scale
             cut = np.flatnonzero(truncated & ~terminated)
             if cut.size:  # time limit: bootstrap from the value of the true last observation

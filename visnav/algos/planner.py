@@ -396,26 +396,17 @@ class ClassicalPlanner:
             sequences[-1], segments[-1] = sequences[0], segments[0]
         else:
             sequences[-1], segments[-1] = shifted
-        cost, hit, trapped, end = self._cost[:n_cand], self._hit[:n_cand], self._trapped[:n_cand], self._end[:n_cand]
-        wb = sim.worlds
-        evaluate_sequences(
-            state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents),
-            wb.tracks[i], wb.track_n[i], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0],
-            pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
-            pmap.lookahead, wb.goal[i], self._params, cost, hit, end,
-        )
         first = sequences[:, 0].copy()
         if first[-1] >= N_ACTIONS:  # the shifted plan continues with pure pursuit
             offset = self._params[RO.C_PURSUIT_OFFSET] if first[-1] == RO.PURSUIT_LEFT else 0.0
             first[-1] = RO.pursuit_action(pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell,
                                           robot[K.R_X], robot[K.R_Y], robot[K.R_YAW], offset,
                                           self._params[RO.C_KAPPA_15], self._params[RO.C_KAPPA_30])
-        total = cost + cfg.switch_cost * (first != self._prev_action)
-        total += cfg.steer_cost * np.abs(ACTION_STEER_DEG[first]) / 30.0
-        best = int(choose(total, end, sim.phys, self._wheel_table, self._escape[0], self._escape[1],
-                          pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell,
-                          pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, wb.goal[i],
-                          self._params, trapped))
+        wb = sim.worlds
+        total, best = self._price(
+            state, sequences, segments, first, agents, dyn, wb.tracks[i], wb.track_n[i], pmap, wb.goal[i],
+            self._params, self._prev_action, self._cost[:n_cand], self._hit[:n_cand], self._trapped[:n_cand],
+            self._end[:n_cand])
         self.last_costs = total
         action_costs = self.last_action_costs
         action_costs[:] = np.inf
@@ -452,7 +443,7 @@ class ClassicalPlanner:
         prefix = np.asarray(actions, dtype=np.int64).reshape(-1)
         if prefix.size == 0 or prefix.min() < 0 or prefix.max() >= N_ACTIONS:
             raise ValueError(f"actions must be a non-empty sequence of values in 0..{N_ACTIONS - 1}, got {prefix}")
-        sim, i, cfg, pmap = self._sim, self._index, self.config.local, snap.planning_map
+        sim, i, cfg = self._sim, self._index, self.config.local
         prefix = prefix[: max(1, self._horizon_steps - 2)]
         key = (int(prefix[0]), len(prefix), snap.standing)
         if key not in self._continuations:
@@ -463,24 +454,37 @@ class ClassicalPlanner:
         n = len(tail_codes)
         sequences = np.concatenate([np.broadcast_to(prefix, (n, len(prefix))), tail_codes], axis=1)
         segments = np.concatenate([np.ones((n, len(prefix)), dtype=np.int64), tail_steps], axis=1)
-        cost, hit, trapped, end = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, STATE_COLS + 1))
         wb = sim.worlds
         if wb.worlds[i] is snap.world:
             tracks, track_n = wb.tracks[i], wb.track_n[i]
         else:  # the episode has ended since: rebuild the agents' tracks of that world
             tracks, track_n = W.track_table(snap.world)
+        total, best = self._price(
+            snap.state, sequences, segments, np.full(n, prefix[0]), snap.agents, snap.dynamics, tracks, track_n,
+            snap.planning_map, snap.goal, snap.params, snap.prev_action, np.zeros(n), np.zeros(n), np.zeros(n),
+            np.zeros((n, STATE_COLS + 1)))
+        return float(total[best])
+
+    def _price(self, state: np.ndarray, sequences: np.ndarray, segments: np.ndarray, first: np.ndarray,
+               agents: np.ndarray, dyn: np.ndarray, tracks: np.ndarray, track_n: np.ndarray, pmap: PlanningMap,
+               goal: np.ndarray, params: np.ndarray, prev_action: int, cost: np.ndarray, hit: np.ndarray,
+               trapped: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, int]:
+        """``(total, best)``: every candidate's cost from ``state`` (forward simulation, then the switch and
+        steering terms of its ``first`` action against ``prev_action``, then the recoverability check) and
+        the index of the cheapest. ``cost``/``hit``/``trapped``/``end`` are the (C,) / (C, ·) work arrays."""
+        sim, cfg = self._sim, self.config.local
         evaluate_sequences(
-            snap.state, sim.phys, self._wheel_table, np.ascontiguousarray(sequences), segments, snap.agents,
-            snap.dynamics, len(snap.agents), tracks, track_n, pmap.kerb_clearance, pmap.static_clearance,
-            pmap.origin[0], pmap.origin[1], pmap.cell, pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1],
-            pmap.cost_cell, pmap.lookahead, snap.goal, snap.params, cost, hit, end,
+            state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents), tracks, track_n,
+            pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell, pmap.cost_to_go,
+            pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, pmap.lookahead, goal, params, cost, hit, end,
         )
-        first = int(prefix[0])
-        cost += cfg.switch_cost * (first != snap.prev_action) + cfg.steer_cost * abs(ACTION_STEER_DEG[first]) / 30.0
-        best = choose(cost, end, sim.phys, self._wheel_table, self._escape[0], self._escape[1], pmap.kerb_clearance,
-                      pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell, pmap.lookahead,
-                      pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, snap.goal, snap.params, trapped)
-        return float(cost[best])
+        total = cost + cfg.switch_cost * (first != prev_action)
+        total += cfg.steer_cost * np.abs(ACTION_STEER_DEG[first]) / 30.0
+        best = int(choose(total, end, sim.phys, self._wheel_table, self._escape[0], self._escape[1],
+                          pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell,
+                          pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, goal, params,
+                          trapped))
+        return total, best
 
     def _nearby_agents(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
         wb, i = self._sim.worlds, self._index
