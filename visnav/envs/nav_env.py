@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
+from visnav.envs.depth_scan import SCAN_KEY, DepthScan
 from visnav.envs.objects import OBJECTS_DIM, nearest_objects
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import ROUTE_DIM, route_points
@@ -37,6 +38,7 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
         "route": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(ROUTE_DIM,), dtype=np.float32),
         "objects": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(OBJECTS_DIM,), dtype=np.float32),
         PAST_DEPTH_KEY: spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
+        SCAN_KEY: spaces.Box(0.0, 1.0, shape=(w,), dtype=np.float32),
     }
     return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
 
@@ -128,6 +130,7 @@ class VisNavEnv(gym.Env):
         self._source = source if source is not None else make_source(self.cfg)
         self._keys = self.cfg.observation_keys
         self._past_depth = PastDepth.for_config(self.cfg, 1)
+        self._scan = DepthScan(self.cfg.camera) if SCAN_KEY in self.cfg.observation_keys else None
         self._stuck = StuckMonitor.for_config(self.cfg, 1)
         self.instance: Instance | None = None
         self._trail: list[tuple[float, float]] = []
@@ -177,6 +180,8 @@ class VisNavEnv(gym.Env):
             batch = depth[None]
             past = self._past_depth.start(np.zeros(1, dtype=np.int64), batch) if start else self._past_depth.push(batch)
             obs[PAST_DEPTH_KEY] = past[0]
+        if self._scan is not None:
+            obs[SCAN_KEY] = self._scan(depth[None])[0]
         return {k: obs[k] for k in self._keys}
 
     def scenario_info(self) -> dict[str, Any]:
