@@ -96,6 +96,10 @@ imitation_fatal_coef: 0.0
 # Cost above the cheapest action's that marks an action fatal for ``imitation_fatal_coef`` (cost units: a trap
 # ~300, a predicted collision ~1000, near-ties below 1).
 imitation_fatal_margin: 250.0
+# Weight the imitation cross-entropy of each state by ``1 + w·(max target − 1/A)/(1 − 1/A)`` (1 for a uniform
+# target, 1 + w for a one-hot one), so the states where the planner is sure of one action count more than the
+# near-ties of an open road (:func:`visnav.algos.imitation.imitation_loss`); 0 = a plain mean.
+imitation_sharp_weight: 0.0
 # Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a function
 # of the current state alone; False = the planner exactly as it drives.
 imitation_memoryless: false

@@ -82,6 +82,21 @@ def test_imitation_loss_is_cross_entropy_for_one_hot_and_soft_targets():
     np.testing.assert_allclose(imitation_loss(logits, soft).item(), expected.item(), rtol=1e-6)
 
 
+def test_sharp_weight_counts_sure_targets_more():
+    logits = torch.tensor([[2.0, 0.0, -1.0], [0.5, 0.5, 3.0], [0.0, 1.0, 0.0]])
+    targets = torch.tensor([[1.0, 0.0, 0.0], [1 / 3, 1 / 3, 1 / 3], [0.0, 0.7, 0.3]])
+    ce = -(targets * torch.log_softmax(logits, 1)).sum(1)
+    weights = torch.tensor([1.0 + 4.0, 1.0, 1.0 + 4.0 * (0.7 - 1 / 3) / (2 / 3)])  # one-hot 1 + w, uniform 1
+    np.testing.assert_allclose(imitation_loss(logits, targets, sharp_weight=4.0).item(),
+                               ((weights * ce).sum() / weights.sum()).item(), rtol=1e-6)
+    assert imitation_loss(logits, targets, sharp_weight=0.0).item() == pytest.approx(ce.mean().item())
+    # the sure state's gradient grows relative to the near-tie's
+    x = logits.clone().requires_grad_(True)
+    plain = torch.autograd.grad(imitation_loss(x, targets), x)[0]
+    sharp = torch.autograd.grad(imitation_loss(x, targets, sharp_weight=4.0), x)[0]
+    assert sharp[0].abs().sum() / sharp[1].abs().sum() > 4 * plain[0].abs().sum() / plain[1].abs().sum()
+
+
 def test_fatal_actions_are_those_far_above_the_cheapest_and_never_the_cheapest():
     costs = np.array([[0.0, 0.05, 251.0, 1000.0, 250.0, 3.0], [900.0, 1300.0, 1000.0, 1151.0, 2000.0, 1150.0]])
     np.testing.assert_array_equal(fatal_actions(costs, 250.0), [[False, False, True, True, False, False],
@@ -114,16 +129,17 @@ def test_training_applies_the_unlikelihood_to_the_planners_fatal_actions(tmp_pat
     calls = []
     original = ir.imitation_loss
 
-    def spy(logits, targets, fatal=None, fatal_coef=0.0):
+    def spy(logits, targets, fatal=None, fatal_coef=0.0, sharp_weight=0.0):
+        assert sharp_weight == 2.0  # every imitation term gets the run's sharp weight
         calls.append((fatal_coef, fatal.shape, bool(fatal.all(1).any()), bool((targets[fatal] < 1e-6).all()),
                       int(fatal.sum())))
-        return original(logits, targets, fatal, fatal_coef)
+        return original(logits, targets, fatal, fatal_coef, sharp_weight)
 
     monkeypatch.setattr(ir, "imitation_loss", spy)
     train("improved-reinforce", tmp_path / "run", env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=480,
           num_envs=8, imitation_steps=400, imitation_updates=1, imitation_batch_size=32, imitation_temperature=0.15,
-          imitation_fatal_coef=0.5, finetune_imitation_coef=1.0, eval_every=0, eval_episodes=2, seed=0,
-          progress=False, checkpoint_every=0)
+          imitation_fatal_coef=0.5, imitation_sharp_weight=2.0, finetune_imitation_coef=1.0, eval_every=0,
+          eval_episodes=2, seed=0, progress=False, checkpoint_every=0)
     # 12 updates: 10 imitating (rollout + 1 replayed batch), 2 fine-tuning (1 replayed batch)
     assert len(calls) == 10 * 2 + 2
     assert all(coef == 0.5 and shape[1] == 6 and not all_fatal and zero_target
@@ -136,6 +152,8 @@ def test_fatal_settings_are_checked():
         train("improved-reinforce", "/nonexistent/never", imitation_fatal_coef=-1.0)
     with pytest.raises(ConfigError, match="imitation_fatal_margin"):
         train("improved-reinforce", "/nonexistent/never", imitation_fatal_margin=0.0)
+    with pytest.raises(ConfigError, match="imitation_sharp_weight"):
+        train("improved-reinforce", "/nonexistent/never", imitation_sharp_weight=-1.0)
 
 
 def test_labeller_matches_a_planner_driving_the_same_instance():

@@ -288,7 +288,7 @@ def fatal_actions(costs: np.ndarray, margin: float) -> np.ndarray:
 
 
 def imitation_loss(logits: torch.Tensor, targets: torch.Tensor, fatal: torch.Tensor | None = None,
-                   fatal_coef: float = 0.0) -> torch.Tensor:
+                   fatal_coef: float = 0.0, sharp_weight: float = 0.0) -> torch.Tensor:
     """Mean cross-entropy of the policy's logits to (N, A) target distributions (one-hot: the expert's actions),
     plus ``fatal_coef`` times the unlikelihood ``−log(1 − π(fatal))`` of the (N, A) bool ``fatal`` actions.
 
@@ -296,9 +296,19 @@ def imitation_loss(logits: torch.Tensor, targets: torch.Tensor, fatal: torch.Ten
     target, which in a state with one safe action among several near-tied fatal ones leaves real mass on
     the fatal ones; the unlikelihood term (Welleck et al. 2020) grows without bound as that mass nears 1.
     Every row must keep at least one action that is not fatal (:func:`fatal_actions` guarantees it).
+
+    With ``sharp_weight`` w > 0 the cross-entropy is a weighted mean whose row weights grow linearly from 1
+    (a uniform target) to 1 + w (a one-hot one) with the target's largest probability: the few states where
+    the planner is sure (one action clearly best) count more than the many near-ties of an open road.
     """
     log_probs = torch.log_softmax(logits, dim=1)
-    loss = -(targets * log_probs).sum(dim=1).mean()
+    cross_entropy = -(targets * log_probs).sum(dim=1)
+    if sharp_weight > 0:
+        uniform = 1.0 / targets.shape[1]
+        weights = 1.0 + sharp_weight * (targets.max(dim=1).values - uniform) / (1.0 - uniform)
+        loss = (weights * cross_entropy).sum() / weights.sum()
+    else:
+        loss = cross_entropy.mean()
     if fatal is not None and fatal_coef > 0:
         log_safe = torch.logsumexp(log_probs.masked_fill(fatal, float("-inf")), dim=1)  # log(1 − π(fatal))
         loss = loss - fatal_coef * log_safe.mean()

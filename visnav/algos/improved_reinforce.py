@@ -112,6 +112,10 @@ class Config(CommonConfig):
     imitation_fatal_margin: float = 250.0
     """Cost above the cheapest action's that marks an action fatal for ``imitation_fatal_coef`` (cost units: a
     trap ~300, a predicted collision ~1000, near-ties below 1)."""
+    imitation_sharp_weight: float = 0.0
+    """Weight the imitation cross-entropy of each state by ``1 + w·(max target − 1/A)/(1 − 1/A)`` (1 for a uniform
+    target, 1 + w for a one-hot one), so the states where the planner is sure of one action count more than the
+    near-ties of an open road (:func:`visnav.algos.imitation.imitation_loss`); 0 = a plain mean."""
     imitation_memoryless: bool = False
     """Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a
     function of the current state alone; False = the planner exactly as it drives."""
@@ -180,6 +184,8 @@ class Config(CommonConfig):
             raise ConfigError("imitation_fatal_coef: must not be negative; imitation_fatal_margin: must be positive")
         if self.imitation_temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
+        if self.imitation_sharp_weight < 0:
+            raise ConfigError("imitation_sharp_weight: must not be negative (0 = off)")
         if not 0.0 <= self.imitation_choice_weight <= 1.0:
             raise ConfigError(f"imitation_choice_weight: {self.imitation_choice_weight} is outside [0, 1]")
         if self.imitation_first_hold < 1:
@@ -314,7 +320,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         entropy = torch.stack(entropies).mean()
         if imitating:  # warm start: the actor imitates the planner; the critic learns as usual
             bc_loss = imitation_loss(torch.cat(all_logits), torch.cat(targets), torch.cat(fatal),
-                                     cfg.imitation_fatal_coef)
+                                     cfg.imitation_fatal_coef, cfg.imitation_sharp_weight)
             policy_loss = cfg.imitation_coef * bc_loss
         else:
             policy_loss = -(adv * torch.stack(logps)).mean()
@@ -322,7 +328,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         if not imitating and buffer is not None and cfg.finetune_imitation_coef > 0:
             replay_obs, replay_targets, replay_fatal = buffer.sample(cfg.imitation_batch_size, rng)
             bc_loss = imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets, replay_fatal,
-                                     cfg.imitation_fatal_coef)
+                                     cfg.imitation_fatal_coef, cfg.imitation_sharp_weight)
             loss = loss + cfg.finetune_imitation_coef * bc_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -332,7 +338,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             for _ in range(cfg.imitation_updates):
                 replay_obs, replay_targets, replay_fatal = buffer.sample(cfg.imitation_batch_size, rng)
                 replay_loss = cfg.imitation_coef * imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets,
-                                                                  replay_fatal, cfg.imitation_fatal_coef)
+                                                                  replay_fatal, cfg.imitation_fatal_coef,
+                                                                  cfg.imitation_sharp_weight)
                 optimizer.zero_grad(set_to_none=True)
                 replay_loss.backward()
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
