@@ -15,9 +15,14 @@ as they would on a robot), not privileged state. Off by default (SPEC §2); ask 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from visnav.sim.camera import CameraConfig
+
+if TYPE_CHECKING:
+    from visnav.envs.config import EnvConfig
 
 SCAN_KEY = "scan"
 #: points lower than this above the ground are floor (depth quantisation moves a floor point by < 0.04 m)
@@ -50,6 +55,12 @@ class DepthScan:
         self._forward = (metres / norm).astype(np.float32)
         self._drop = (y * metres / norm).astype(np.float32)  # height below the camera per code unit
         self._planar = np.sqrt(1.0 + x**2).astype(np.float32)  # ground range per forward distance
+
+    @classmethod
+    def for_config(cls, cfg: EnvConfig) -> DepthScan | None:
+        """The scan an env with :class:`~visnav.envs.config.EnvConfig` ``cfg`` needs (``None`` without the
+        ``scan`` key)."""
+        return cls(cfg.camera) if SCAN_KEY in cfg.observation_keys else None
 
     @property
     def width(self) -> int:

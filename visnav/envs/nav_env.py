@@ -130,7 +130,7 @@ class VisNavEnv(gym.Env):
         self._source = source if source is not None else make_source(self.cfg)
         self._keys = self.cfg.observation_keys
         self._past_depth = PastDepth.for_config(self.cfg, 1)
-        self._scan = DepthScan(self.cfg.camera) if SCAN_KEY in self.cfg.observation_keys else None
+        self._scan = DepthScan.for_config(self.cfg)
         self._stuck = StuckMonitor.for_config(self.cfg, 1)
         self.instance: Instance | None = None
         self._trail: list[tuple[float, float]] = []

@@ -73,7 +73,7 @@ class VisNavVectorEnv(VectorEnv):
         self._noise_rng = np.random.default_rng(0)
         self._keys = self.cfg.observation_keys
         self._past_depth = PastDepth.for_config(self.cfg, num_envs)
-        self._scan = DepthScan(self.cfg.camera) if SCAN_KEY in self.cfg.observation_keys else None
+        self._scan = DepthScan.for_config(self.cfg)
         self._stuck = StuckMonitor.for_config(self.cfg, num_envs)
         self.instances: list = [None] * num_envs
         self.episode_returns = np.zeros(num_envs)
