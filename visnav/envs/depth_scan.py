@@ -50,22 +50,17 @@ class DepthScan:
         x = (u + 0.5 - w / 2.0) / f  # right, per unit forward distance
         y = (v + 0.5 - h / 2.0) / f  # down, per unit forward distance
         norm = np.sqrt(1.0 + x**2 + y**2)
-        # a pixel's depth code k is the Euclidean distance k/255·range: forward distance, height, ground range
+        # a pixel's depth code k is the Euclidean distance k/255·range; per code unit: the height below the
+        # camera and the ground-plane range (forward distance · sqrt(1 + x²))
         metres = camera.depth_range / 255.0
-        self._forward = (metres / norm).astype(np.float32)
-        self._drop = (y * metres / norm).astype(np.float32)  # height below the camera per code unit
-        self._planar = np.sqrt(1.0 + x**2).astype(np.float32)  # ground range per forward distance
+        self._drop = (y * metres / norm).astype(np.float32)
+        self._ground = (metres * np.sqrt(1.0 + x**2) / norm).astype(np.float32)
 
     @classmethod
     def for_config(cls, cfg: EnvConfig) -> DepthScan | None:
         """The scan an env with :class:`~visnav.envs.config.EnvConfig` ``cfg`` needs (``None`` without the
         ``scan`` key)."""
         return cls(cfg.camera) if SCAN_KEY in cfg.observation_keys else None
-
-    @property
-    def width(self) -> int:
-        """Values per scan (the image width)."""
-        return self.camera.width
 
     def __call__(self, depth: np.ndarray) -> np.ndarray:
         """(n, W) float32 scans in [0, 1] of (n, 1, H, W) uint8 depth frames."""
@@ -75,5 +70,5 @@ class DepthScan:
         code = depth[:, 0].astype(np.float32)
         height = self.camera.mount_height - code * self._drop
         hit = (depth[:, 0] < 255) & (height > SCAN_MIN_HEIGHT_M) & (height < SCAN_MAX_HEIGHT_M)
-        ground_range = np.where(hit, code * self._forward * self._planar, np.inf).min(axis=1)
+        ground_range = np.where(hit, code * self._ground, np.inf).min(axis=1)
         return np.minimum(ground_range / self.camera.depth_range, 1.0).astype(np.float32)
