@@ -44,24 +44,31 @@ FATAL = 250.0  # cost above the cheapest action's that marks an action fatal (a 
 
 
 def collect(checkpoint: str, out: str, train_steps: int, test_steps: int, mix: float, temperature: float,
-            seed: int) -> None:
-    """Drives ``checkpoint`` on both splits and saves states with the planner's action costs."""
+            seed: int, extra_keys: tuple[str, ...] = ()) -> None:
+    """Drives ``checkpoint`` on both splits and saves states with the planner's action costs.
+
+    ``extra_keys`` are observation keys stored beside the policy's own (e.g. the privileged ``objects``), so that
+    ``fit --keys`` can ask how well the labels are predicted from information the camera does not give.
+    """
     policy, meta = load_policy(checkpoint)
     env_kwargs = dict(meta["config"]["env_kwargs"])
+    policy_keys = list(env_kwargs["observation_keys"])
+    stored = list(dict.fromkeys([*KEYS, *extra_keys]))
+    env_kwargs["observation_keys"] = list(dict.fromkeys([*policy_keys, *stored]))
     rng = np.random.default_rng(seed)
     data: dict[str, np.ndarray] = {}
     for split, steps, env_seed in (("train", train_steps, seed), ("test", test_steps, seed + 1)):
         envs = make_vector_env("VisNav-Suite-v0", N_ENVS, {**env_kwargs, "split": split})
         labeller = ExpertLabeller(envs, temperature)
         obs, _ = envs.reset(seed=env_seed)
-        states: dict[str, list[np.ndarray]] = {k: [] for k in KEYS}
+        states: dict[str, list[np.ndarray]] = {k: [] for k in stored}
         costs = []
         start = time.perf_counter()
         for _ in range(steps):
             with torch.no_grad():
-                action = policy(obs_tensor(obs))[0].argmax(1).numpy()
+                action = policy(obs_tensor({k: obs[k] for k in policy_keys}))[0].argmax(1).numpy()
             label, _ = labeller()
-            for k in KEYS:
+            for k in stored:
                 states[k].append(obs[k].copy())
             costs.append(labeller.costs.copy())
             obs, *_ = envs.step(np.where(rng.random(N_ENVS) < mix, label, action))
@@ -91,14 +98,27 @@ def scores(policy: torch.nn.Module, obs: dict[str, np.ndarray], costs: np.ndarra
 
 
 def fit(data_path: str, encoder: str, updates: int, lr: float, batch: int, temperature: float, seed: int,
-        checkpoint: str | None, fatal_coef: float) -> None:
-    """Fits a fresh policy to the training-split targets (or scores ``checkpoint``), printing held-out scores."""
+        checkpoint: str | None, fatal_coef: float, keys: tuple[str, ...] = KEYS, fit_states: int = 0,
+        aux_cost_coef: float = 0.0) -> None:
+    """Fits a fresh policy on observation ``keys`` to the training-split targets (or scores ``checkpoint``),
+    printing held-out scores. Without an image key the fresh policy is an MLP over the vector keys.
+
+    ``fit_states`` > 0 fits only the first that many states (a learning curve over the amount of data);
+    ``aux_cost_coef`` > 0 adds a linear head on the shared features that regresses every action's
+    ``log1p((c − min c) / temperature)`` (mean squared error, that weight), an auxiliary task that only shapes the
+    features the actor reads."""
     torch.set_num_threads(1)
     data = np.load(data_path)
-    train = {k: data[f"train/{k}"] for k in KEYS}
-    test = {k: data[f"test/{k}"] for k in KEYS}
+    if checkpoint is not None:
+        keys = KEYS
+    missing = [k for k in keys if f"train/{k}" not in data]
+    if missing:
+        raise SystemExit(f"{data_path} holds no {', '.join(missing)} (collect it with --extra-keys)")
+    train = {k: data[f"train/{k}"] for k in keys}
+    test = {k: data[f"test/{k}"] for k in keys}
     train_costs, test_costs = data["train/costs"], data["test/costs"]
     n_fit = len(train_costs) - HELD_OUT
+    n_fit = min(n_fit, fit_states) if fit_states > 0 else n_fit
 
     def part(obs: dict[str, np.ndarray], sl: slice) -> dict[str, np.ndarray]:
         return {k: v[sl] for k, v in obs.items()}
@@ -113,20 +133,26 @@ def fit(data_path: str, encoder: str, updates: int, lr: float, batch: int, tempe
         report(checkpoint)
         return
     torch.manual_seed(seed)
-    envs = make_vector_env("VisNav-Suite-v0", 1, {"split": "train", "observation_keys": list(KEYS)})
+    envs = make_vector_env("VisNav-Suite-v0", 1, {"split": "train", "observation_keys": list(keys)})
     policy = make_policy(envs.single_observation_space, envs.single_action_space, encoder, channels_last=True)
     envs.close()
-    optimizer = torch.optim.Adam(policy.parameters(), lr=lr, eps=1e-5)
+    aux_head = torch.nn.Linear(policy.fused_dim, train_costs.shape[1])
+    params = [*policy.parameters(), *(aux_head.parameters() if aux_cost_coef > 0 else ())]
+    optimizer = torch.optim.Adam(params, lr=lr, eps=1e-5)
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
     for update in range(1, updates + 1):
         idx = rng.integers(0, n_fit, batch)
-        logits = policy({k: torch.from_numpy(v[idx]) for k, v in train.items()})[0]
-        loss = imitation_loss(logits, torch.from_numpy(soft_targets(train_costs[idx], temperature)),
-                              torch.from_numpy(fatal_actions(train_costs[idx], FATAL)), fatal_coef)
+        features = policy.features({k: torch.from_numpy(v[idx]) for k, v in train.items()})
+        costs = train_costs[idx]
+        loss = imitation_loss(policy.actor(features), torch.from_numpy(soft_targets(costs, temperature)),
+                              torch.from_numpy(fatal_actions(costs, FATAL)), fatal_coef)
+        if aux_cost_coef > 0:
+            excess = torch.from_numpy(np.log1p((costs - costs.min(1, keepdims=True)) / temperature)).float()
+            loss = loss + aux_cost_coef * (aux_head(features) - excess).pow(2).mean()
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(policy.parameters(), 10.0)
+        torch.nn.utils.clip_grad_norm_(params, 10.0)
         optimizer.step()
         if update % max(1, updates // 4) == 0:
             report(f"{encoder} update {update} ({time.perf_counter() - start:.0f} s)")
@@ -143,6 +169,8 @@ def main() -> None:
     c.add_argument("--mix", type=float, default=0.3, help="share of decisions where the planner's action is executed")
     c.add_argument("--temperature", type=float, default=0.15, help="soft-target temperature (cost units)")
     c.add_argument("--seed", type=int, default=123, help="env and mixing seed")
+    c.add_argument("--extra-keys", default="", help="comma-separated observation keys stored beside rgb, depth, "
+                   "state and route (e.g. objects, past_depth, scan)")
     f = sub.add_parser("fit", help="fit a fresh policy offline (or score a checkpoint) on collected states")
     f.add_argument("data", help="the .npz written by collect")
     f.add_argument("--encoder", default="paper_cnn", help="registered image encoder of the fresh policy")
@@ -154,12 +182,23 @@ def main() -> None:
     f.add_argument("--fatal-coef", type=float, default=0.0,
                    help="weight of the unlikelihood of fatal actions (the recipe's imitation_fatal_coef)")
     f.add_argument("--checkpoint", help="score this trained policy instead of fitting one")
+    f.add_argument("--fit-states", type=int, default=0, help="fit only the first N training-split states (0 = all "
+                   "but the held-out 4,000)")
+    f.add_argument("--aux-cost-coef", type=float, default=0.0, help="weight of an auxiliary head regressing every "
+                   "action's log1p(excess cost / temperature) from the shared features (0 = off)")
+    f.add_argument("--keys", default=",".join(KEYS), help="comma-separated observation keys of the fresh policy "
+                   "(without an image key it is an MLP, e.g. state,route,objects)")
     args = parser.parse_args()
     if args.command == "collect":
-        collect(args.checkpoint, args.out, args.train_steps, args.test_steps, args.mix, args.temperature, args.seed)
+        collect(args.checkpoint, args.out, args.train_steps, args.test_steps, args.mix, args.temperature, args.seed,
+                _key_list(args.extra_keys))
     else:
         fit(args.data, args.encoder, args.updates, args.lr, args.batch, args.temperature, args.seed, args.checkpoint,
-            args.fatal_coef)
+            args.fatal_coef, _key_list(args.keys), args.fit_states, args.aux_cost_coef)
+
+
+def _key_list(text: str) -> tuple[str, ...]:
+    return tuple(k.strip() for k in text.split(",") if k.strip())
 
 
 if __name__ == "__main__":

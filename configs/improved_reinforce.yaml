@@ -117,6 +117,11 @@ imitation_hindsight_steps: 0
 # DAgger β at the start: probability that the planner's action is executed instead of the policy's; falls
 # linearly to 0 over the imitation phase.
 expert_mix_start: 0.5
+# Replace each replayed state's target, ``k`` decisions after it was labelled, by the mean of its own and the
+# next ``k`` targets along the learner's path in the same episode, so mass moves onto a swerve the planner will
+# need shortly (:class:`visnav.algos.imitation.LookaheadTargets`); 0 = each state keeps its own target. Needs
+# the replay buffer; not combinable with ``imitation_hindsight_steps``.
+imitation_lookahead: 0
 # During the warm start the learner drives its arg-max action (ε-greedy still applies) instead of a sample of
 # its softmax, so the labelled states are those of the greedy policy that is evaluated and shipped; False =
 # sample, as the policy-gradient update needs (the warm start imitates, so it does not).

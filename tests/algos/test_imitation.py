@@ -506,3 +506,89 @@ def test_greedy_rollout_drives_the_arg_max_during_the_warm_start_only(tmp_path, 
     else:  # samples of an untrained actor's near-uniform softmax over 6 actions rarely match all 8 arg-maxes
         assert not any(seen[:30])
     assert not all(seen[30:])  # the policy-gradient fine-tune samples
+
+
+def _lookahead_run(steps: int, targets: list[np.ndarray], dones: list[np.ndarray], capacity: int = 100):
+    from visnav.algos.imitation import LookaheadTargets
+
+    n = len(targets[0])
+    buffer = LabelledBuffer(capacity, _batch([0] * n), targets[0].shape[1])
+    lookahead = LookaheadTargets(buffer, steps)
+    for target, done in zip(targets, dones, strict=True):
+        lookahead.add(buffer.add(_batch([0] * n), target), target)
+        lookahead.end(done)
+    return buffer
+
+
+def test_lookahead_replaces_each_target_by_the_mean_over_its_window_once_the_window_is_full():
+    rng = np.random.default_rng(0)
+    targets = [rng.dirichlet(np.ones(6), size=3).astype(np.float32) for _ in range(7)]
+    never = np.zeros(3, dtype=bool)
+    buffer = _lookahead_run(2, targets, [never] * 7)
+    stacked = np.stack(targets)  # (decision, instance, action)
+    for t in range(5):  # decisions 0..4 have their 2 successors: mean over t, t+1, t+2
+        np.testing.assert_allclose(buffer.targets[3 * t:3 * t + 3], stacked[t:t + 3].mean(0), rtol=1e-6)
+    # the last two decisions are still waiting: they keep their own targets
+    np.testing.assert_array_equal(buffer.targets[15:21], np.concatenate(targets[5:]))
+
+
+def test_lookahead_stops_the_average_at_the_end_of_the_episode():
+    a, b, c = np.eye(3, dtype=np.float32)
+    targets = [np.stack([a, a]), np.stack([b, b]), np.stack([c, c]), np.stack([a, a])]
+    # instance 1's episode ends after decision 1: decision 2 is a new episode's first state
+    dones = [np.array([False, False]), np.array([False, True]), np.array([False, False]), np.array([False, False])]
+    buffer = _lookahead_run(2, targets, dones)
+    np.testing.assert_allclose(buffer.targets[0], (a + b + c) / 3)  # instance 0, decision 0
+    np.testing.assert_allclose(buffer.targets[1], (a + b) / 2)  # instance 1, decision 0: its episode ended
+    np.testing.assert_allclose(buffer.targets[2], (b + c + a) / 3)
+    np.testing.assert_array_equal(buffer.targets[3], b)  # the episode's last state: nothing after it
+
+
+def test_lookahead_leaves_slots_overwritten_meanwhile_alone():
+    a, b = np.eye(2, dtype=np.float32)
+    targets = [np.stack([a, a]), np.stack([b, b]), np.stack([b, b])]
+    buffer = _lookahead_run(2, targets, [np.zeros(2, dtype=bool)] * 3, capacity=4)
+    # capacity 4: decision 0's slots were overwritten by decision 2 before its window closed
+    np.testing.assert_array_equal(buffer.targets[:2], np.stack([b, b]))
+
+
+def test_training_with_lookahead_replays_window_means_of_the_planners_targets(tmp_path, monkeypatch):
+    from visnav.algos import imitation
+
+    written: list[np.ndarray] = []
+    original_add = imitation.LabelledBuffer.add
+
+    def spy(self, obs, targets, fatal=None):
+        written.append(targets.copy())
+        return original_add(self, obs, targets, fatal)
+
+    buffers = []
+    original_init = imitation.LookaheadTargets.__init__
+
+    def keep(self, buffer, steps):
+        buffers.append(buffer)
+        original_init(self, buffer, steps)
+
+    monkeypatch.setattr(imitation.LabelledBuffer, "add", spy)
+    monkeypatch.setattr(imitation.LookaheadTargets, "__init__", keep)
+    train("improved-reinforce", tmp_path / "run", env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=160,
+          num_envs=4, imitation_steps=160, imitation_updates=1, imitation_batch_size=8, imitation_temperature=0.15,
+          imitation_lookahead=3, eval_every=0, eval_episodes=1, seed=0, progress=False, checkpoint_every=0)
+    (buffer,) = buffers
+    labelled = np.stack(written)  # (40 decisions, 4 instances, 6)
+    stored = buffer.targets[:160].reshape(40, 4, 6)
+    # no episode of the fast curve ends within 40 decisions, so every finished window is a plain mean
+    np.testing.assert_allclose(stored[:37], np.stack([labelled[t:t + 4].mean(0) for t in range(37)]), atol=1e-6)
+    np.testing.assert_array_equal(stored[37:], labelled[37:])
+    assert not np.allclose(stored[:37], labelled[:37])
+
+
+def test_lookahead_settings_are_checked():
+    with pytest.raises(ConfigError, match="imitation_lookahead"):
+        train("improved-reinforce", "/nonexistent/never", imitation_lookahead=-1)
+    with pytest.raises(ConfigError, match="imitation_lookahead"):
+        train("improved-reinforce", "/nonexistent/never", imitation_steps=100, imitation_lookahead=3,
+              imitation_hindsight_steps=2)
+    with pytest.raises(ConfigError, match="imitation_lookahead"):
+        train("improved-reinforce", "/nonexistent/never", imitation_steps=100, imitation_lookahead=3,
+              imitation_updates=0, finetune_imitation_coef=0.0)

@@ -232,6 +232,57 @@ class LabelledBuffer:
                 torch.from_numpy(self.fatal[idx]))
 
 
+class LookaheadTargets:
+    """Replaces each replayed state's target by the mean of its own and the next ``steps`` targets of its episode.
+
+    A planner target prices the first action by the planner's best continuation, so a swerve the planner will
+    need a moment later often costs next to nothing more when taken later, and the target at the moment the
+    swerve should begin splits between straight and the turn (the "deferral" of docs/training.md, session 9).
+    The targets of the states that follow along the learner's own path say where the planner ends up steering;
+    averaging them in shifts mass onto the coming turn before it is urgent. The targets are also noisy from one
+    decision to the next (consecutive targets differ by a total variation of ~0.2 on average), and the mean over
+    a short window is a smoother function of the state. The average stops at the episode's end.
+
+    The states are written to the buffer at once (so they are replayed at once with their own target) and their
+    targets are replaced in place once ``steps`` more decisions have been labelled.
+
+    Args:
+        buffer: the replay buffer the states were added to.
+        steps: later decisions averaged in (≥ 1).
+    """
+
+    def __init__(self, buffer: LabelledBuffer, steps: int) -> None:
+        if steps < 1:
+            raise ConfigError("imitation_lookahead: must be at least 1 (0 = off)")
+        self.buffer, self.steps = buffer, steps
+        self._pending: list[dict[str, np.ndarray]] = []  # oldest first, one entry per labelled decision
+
+    def add(self, slots: np.ndarray, targets: np.ndarray) -> None:
+        """Record the (N,) buffer ``slots`` just written with their (N, A) ``targets``, one per instance, and add
+        these targets to the states of the same episodes still waiting."""
+        for entry in self._pending:
+            alive = entry["alive"]
+            entry["sum"][alive] += targets[alive]
+            entry["count"][alive] += 1
+            entry["age"] += 1
+        self._pending.append({"slots": slots.copy(), "position": np.array(self.buffer.written - len(slots)),
+                              "sum": targets.astype(np.float64), "count": np.ones(len(slots)),
+                              "alive": np.ones(len(slots), dtype=bool), "age": 0})
+        while self._pending and self._pending[0]["age"] >= self.steps:
+            self._finish(self._pending.pop(0))
+
+    def end(self, done: np.ndarray) -> None:
+        """The instances where ``done`` start a new episode: their later targets are not averaged in."""
+        for entry in self._pending:
+            entry["alive"] &= ~done
+
+    def _finish(self, entry: dict[str, np.ndarray]) -> None:
+        if self.buffer.written - int(entry["position"]) > self.buffer.capacity:
+            return  # overwritten meanwhile
+        mean = (entry["sum"] / entry["count"][:, None]).astype(np.float32)
+        self.buffer.targets[entry["slots"]] = mean
+
+
 class PhotometricJitter:
     """Random photometric changes to the ``rgb`` image of replayed minibatches (data augmentation).
 

@@ -39,6 +39,7 @@ from visnav.algos.imitation import (
     ExpertLabeller,
     HindsightRelabeller,
     LabelledBuffer,
+    LookaheadTargets,
     PhotometricJitter,
     fatal_actions,
     imitation_loss,
@@ -133,6 +134,11 @@ class Config(CommonConfig):
     expert_mix_start: float = 0.5
     """DAgger β at the start: probability that the planner's action is executed instead of the policy's;
     falls linearly to 0 over the imitation phase."""
+    imitation_lookahead: int = 0
+    """Replace each replayed state's target, ``k`` decisions after it was labelled, by the mean of its own and the
+    next ``k`` targets along the learner's path in the same episode, so mass moves onto a swerve the planner
+    will need shortly (:class:`visnav.algos.imitation.LookaheadTargets`); 0 = each state keeps its own target.
+    Needs the replay buffer; not combinable with ``imitation_hindsight_steps``."""
     imitation_greedy_rollout: bool = False
     """During the warm start the learner drives its arg-max action (ε-greedy still applies) instead of a sample
     of its softmax, so the labelled states are those of the greedy policy that is evaluated and shipped; False =
@@ -192,6 +198,14 @@ class Config(CommonConfig):
             raise ConfigError("imitation_first_hold: must be at least 1")
         if self.imitation_hindsight_steps < 0:
             raise ConfigError("imitation_hindsight_steps: must not be negative (0 = off)")
+        if self.imitation_lookahead < 0:
+            raise ConfigError("imitation_lookahead: must not be negative (0 = off)")
+        if self.imitation_lookahead and self.imitation_hindsight_steps:
+            raise ConfigError("imitation_lookahead: cannot be combined with imitation_hindsight_steps (both "
+                              "rewrite the replayed targets)")
+        if self.imitation_lookahead and self.imitation_updates == 0 and self.finetune_imitation_coef == 0:
+            raise ConfigError("imitation_lookahead: rewrites the replay buffer's targets, which is only kept with "
+                              "imitation_updates > 0 or finetune_imitation_coef > 0")
         if self.imitation_hindsight_steps and self.imitation_updates == 0 and self.finetune_imitation_coef == 0:
             raise ConfigError("imitation_hindsight_steps: re-prices the replay buffer, which is only kept with "
                               "imitation_updates > 0 or finetune_imitation_coef > 0")
@@ -252,6 +266,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     hindsight = None
     if buffer is not None and cfg.imitation_hindsight_steps > 0:
         hindsight = HindsightRelabeller(labeller, buffer, cfg.imitation_hindsight_steps, cfg.imitation_fatal_margin)
+    lookahead = None
+    if buffer is not None and cfg.imitation_lookahead > 0:
+        lookahead = LookaheadTargets(buffer, cfg.imitation_lookahead)
     jitter = PhotometricJitter(cfg.imitation_augment, cfg.imitation_rgb_dropout)
     stats: dict[str, Any] = {}
     while step < cfg.total_steps:
@@ -276,7 +293,9 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 label, target = labeller()
                 fatal_now = fatal_actions(labeller.costs, cfg.imitation_fatal_margin)
                 if buffer is not None:
-                    buffer.add(obs, target, fatal_now)
+                    slots = buffer.add(obs, target, fatal_now)
+                    if lookahead is not None:
+                        lookahead.add(slots, target)
                     if hindsight is not None:
                         hindsight.begin(label)
                 mixed = rng.random(cfg.num_envs) < beta
@@ -292,6 +311,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
             obs, reward, terminated, truncated, info = envs.step(executed)
             if imitating and hindsight is not None:
                 hindsight.step(executed, terminated | truncated)
+            if imitating and lookahead is not None:
+                lookahead.end(terminated | truncated)
             reward = torch.as_tensor(reward, dtype=torch.float32) * cfg.reward_scale
             cut = np.flatnonzero(truncated & ~terminated)
             if cut.size:  # time limit: bootstrap from the value of the true last observation
@@ -346,7 +367,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 optimizer.step()
         if labeller is not None and step >= cfg.imitation_steps:
             # the warm start is over: free the planners (and the replay unless fine-tuning uses it)
-            labeller = hindsight = None
+            labeller = hindsight = lookahead = None
             buffer = buffer if cfg.finetune_imitation_coef > 0 else None
 
         # --- bookkeeping ------------------------------------------------------------------------
