@@ -1,6 +1,6 @@
 """How well can a policy fit the planner's labels? An offline diagnostic for the imitation warm start.
 
-Two steps:
+Three commands:
 
 ``collect``: a trained checkpoint drives the suite (greedy, with the planner's action executed
 instead at a rate ``--mix``, as in the DAgger warm start) and every visited state is stored with
@@ -16,11 +16,15 @@ cheapest is below 100 ("fatal"), and among the states where some action costs mo
 cheapest ("critical"), the share whose greedy choice is such an action ("critical_fatal").
 ``--checkpoint`` instead scores a trained policy on the same data (no fitting).
 
+``noise``: how much the targets change between consecutive decisions of one episode (the label noise that
+bounds any fit from below).
+
 Example::
 
     python benchmarks/imitation_fit.py collect runs/pretrained_s2 --out /tmp/labels.npz
     python benchmarks/imitation_fit.py fit /tmp/labels.npz --encoder paper_cnn --updates 3000
     python benchmarks/imitation_fit.py fit /tmp/labels.npz --checkpoint runs/pretrained_s2
+    python benchmarks/imitation_fit.py noise /tmp/labels.npz
 
 The figures in docs/training.md ("What limits the imitation") come from these commands.
 """
@@ -62,7 +66,7 @@ def collect(checkpoint: str, out: str, train_steps: int, test_steps: int, mix: f
         labeller = ExpertLabeller(envs, temperature)
         obs, _ = envs.reset(seed=env_seed)
         states: dict[str, list[np.ndarray]] = {k: [] for k in stored}
-        costs = []
+        costs, ended = [], []
         start = time.perf_counter()
         for _ in range(steps):
             with torch.no_grad():
@@ -71,12 +75,62 @@ def collect(checkpoint: str, out: str, train_steps: int, test_steps: int, mix: f
             for k in stored:
                 states[k].append(obs[k].copy())
             costs.append(labeller.costs.copy())
-            obs, *_ = envs.step(np.where(rng.random(N_ENVS) < mix, label, action))
+            obs, _, terminated, truncated, _ = envs.step(np.where(rng.random(N_ENVS) < mix, label, action))
+            ended.append(terminated | truncated)
         envs.close()
         print(f"{split}: {steps * N_ENVS} states in {time.perf_counter() - start:.0f} s", flush=True)
         data.update({f"{split}/{k}": np.concatenate(v) for k, v in states.items()})
         data[f"{split}/costs"] = np.concatenate(costs)
+        data[f"{split}/done"] = np.concatenate(ended)  # the episode ended right after this state
     np.savez(out, **data)
+
+
+def label_noise(data_path: str, temperature: float) -> None:
+    """How much the soft targets change from one decision to the next along the driven paths.
+
+    Rows of a collection are decision-major (16 instances per decision). For consecutive states of one
+    episode (67 ms apart) it prints the mean KL divergence and total variation between their targets, how often
+    the arg-max changes, and the KL of each target to the mean of its two neighbours' — a rough floor for any
+    policy that is a smooth function of the state; then, for the states whose target puts > 0.9 on one action,
+    the mass the targets 1, 2 and 5 decisions later put on that action.
+    """
+    data = np.load(data_path)
+    for split in ("train", "test"):
+        if f"{split}/done" not in data:
+            raise SystemExit(f"{data_path} has no episode ends: collect it again with this version of the script")
+        costs, done = data[f"{split}/costs"], data[f"{split}/done"]
+        n = len(costs) // N_ENVS
+        targets = soft_targets(costs[:n * N_ENVS], temperature).reshape(n, N_ENVS, -1).astype(np.float64)
+        ended = done[:n * N_ENVS].reshape(n, N_ENVS)
+        row = _noise_row(targets, ended)
+        print(split, {k: round(float(v), 3) for k, v in row.items()}, flush=True)
+
+
+def _noise_row(targets: np.ndarray, ended: np.ndarray) -> dict[str, float]:
+    """The :func:`label_noise` figures of (decisions, instances, A) ``targets`` with their episode ends."""
+    n = len(targets)
+    log = np.log(np.clip(targets, 1e-12, None))
+
+    def kl(p: np.ndarray, log_p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        return (p * (log_p - np.log(np.clip(q, 1e-12, None)))).sum(-1)
+
+    same = ~ended[:-1]  # state t and t + 1 belong to one episode
+    both = same[:-1] & same[1:]
+    argmax = targets.argmax(-1)
+    row = {"entropy": -(targets * log).sum(-1).mean(),
+           "kl_next": kl(targets[:-1], log[:-1], targets[1:])[same].mean(),
+           "tv_next": 0.5 * np.abs(targets[1:] - targets[:-1]).sum(-1)[same].mean(),
+           "argmax_kept": (argmax[1:] == argmax[:-1])[same].mean(),
+           "kl_to_neighbours": kl(targets[1:-1], log[1:-1], 0.5 * (targets[:-2] + targets[2:]))[both].mean()}
+    sure = targets.max(-1) > 0.9
+    for lag in (1, 2, 5):
+        alive = np.ones((n - lag, targets.shape[1]), dtype=bool)
+        for j in range(lag):
+            alive &= ~ended[j:n - lag + j]
+        later = np.take_along_axis(targets[lag:], argmax[:-lag, :, None], -1)[..., 0]
+        mask = sure[:-lag] & alive
+        row[f"sure_mass_after_{lag}"] = later[mask].mean() if mask.any() else float("nan")
+    return row
 
 
 def scores(policy: torch.nn.Module, obs: dict[str, np.ndarray], costs: np.ndarray, temperature: float) -> dict:
@@ -188,8 +242,13 @@ def main() -> None:
                    "action's log1p(excess cost / temperature) from the shared features (0 = off)")
     f.add_argument("--keys", default=",".join(KEYS), help="comma-separated observation keys of the fresh policy "
                    "(without an image key it is an MLP, e.g. state,route,objects)")
+    n = sub.add_parser("noise", help="how much the soft targets change between consecutive decisions")
+    n.add_argument("data", help="the .npz written by collect")
+    n.add_argument("--temperature", type=float, default=0.15, help="soft-target temperature (cost units)")
     args = parser.parse_args()
-    if args.command == "collect":
+    if args.command == "noise":
+        label_noise(args.data, args.temperature)
+    elif args.command == "collect":
         collect(args.checkpoint, args.out, args.train_steps, args.test_steps, args.mix, args.temperature, args.seed,
                 _key_list(args.extra_keys))
     else:
