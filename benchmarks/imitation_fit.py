@@ -209,7 +209,8 @@ def fit(data_path: str, encoder: str, updates: int, lr: float, batch: int, tempe
         torch.nn.utils.clip_grad_norm_(params, 10.0)
         optimizer.step()
         if update % max(1, updates // 4) == 0:
-            report(f"{encoder if policy.layout.images else 'mlp'} update {update} ({time.perf_counter() - start:.0f} s)")
+            name = encoder if policy.layout.images else "mlp"
+            report(f"{name} update {update} ({time.perf_counter() - start:.0f} s)")
 
 
 def main() -> None:
