@@ -29,6 +29,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from visnav.sim.camera import CameraConfig
 from visnav.sim.robot import BRAKE_ACTION
 
 # Steering sectors of the depth fallback, left to right, and their discrete actions.
@@ -190,9 +191,8 @@ class DepthGeometry:
 
     def __init__(self, width: int, height: int, hfov_deg: float, mount_height: float) -> None:
         self.shape = (height, width)
-        f = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
-        self.u = ((np.arange(width) + 0.5 - width / 2.0) / f)[None, :]
-        self.v = ((np.arange(height) + 0.5 - height / 2.0) / f)[:, None]
+        u, v = CameraConfig(width, height, hfov_deg, mount_height).pixel_rays(np.arange(width), np.arange(height))
+        self.u, self.v = u[None, :], v[:, None]
         self.norm = np.sqrt(1.0 + self.u**2 + self.v**2)
         self.mount_height = mount_height
         with np.errstate(divide="ignore"):

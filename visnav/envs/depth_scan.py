@@ -41,14 +41,11 @@ class DepthScan:
 
     def __init__(self, camera: CameraConfig) -> None:
         self.camera = camera
-        f, h, w = camera.focal, camera.height, camera.width
         if camera.distorted:  # the pinhole coordinate each pixel shows
-            px, py = camera.distortion_maps()
-            u, v = px.astype(np.float64), py.astype(np.float64)
+            u, v = camera.distortion_maps()
         else:
-            v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-        x = (u + 0.5 - w / 2.0) / f  # right, per unit forward distance
-        y = (v + 0.5 - h / 2.0) / f  # down, per unit forward distance
+            v, u = np.mgrid[0:camera.height, 0:camera.width]
+        x, y = camera.pixel_rays(u, v)  # right and down, per unit forward distance
         norm = np.sqrt(1.0 + x**2 + y**2)
         # a pixel's depth code k is the Euclidean distance k/255·range; per code unit: the height below the
         # camera and the ground-plane range (forward distance · sqrt(1 + x²))

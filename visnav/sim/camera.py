@@ -47,6 +47,13 @@ class CameraConfig:
         """Focal length in pixels (fx == fy)."""
         return (self.width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)
 
+    def pixel_rays(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The pinhole ray through pixel coordinates ``(u, v)`` (indices or any float pixel positions) as
+        ``(x, y)``: metres right and down per metre of forward distance (the pixel convention above)."""
+        f = self.focal
+        return (np.asarray(u, dtype=np.float64) + 0.5 - self.width / 2.0) / f, \
+            (np.asarray(v, dtype=np.float64) + 0.5 - self.height / 2.0) / f
+
     @property
     def distorted(self) -> bool:
         return self.k1 != 0.0 or self.k2 != 0.0

@@ -55,17 +55,15 @@ class BatchSimulator:
 
     def _setup_camera(self) -> None:
         cam = self.camera
-        f = cam.focal
         h, w = cam.height, cam.width
-        self.col_u = (np.arange(w) + 0.5 - w / 2.0) / f
-        self.row_v = (np.arange(h) + 0.5 - h / 2.0) / f
+        self.col_u, self.row_v = cam.pixel_rays(np.arange(w), np.arange(h))
         with np.errstate(divide="ignore"):
             self.floor_dperp = np.where(self.row_v > 1e-9, cam.mount_height / np.maximum(self.row_v, 1e-12), np.inf)
         self.norm = np.sqrt(1.0 + self.col_u[None, :] ** 2 + self.row_v[:, None] ** 2)
         self.floor_dist = self.floor_dperp[:, None] * self.norm
         enc = np.round(255.0 * np.minimum(self.floor_dist, cam.depth_range) / cam.depth_range)
         self.floor_depth_u8 = enc.astype(np.uint8)
-        self.cam_vec = np.array([cam.mount_height, f, cam.depth_range, cam.depth_range * DRAW_FAR_FACTOR])
+        self.cam_vec = np.array([cam.mount_height, cam.focal, cam.depth_range, cam.depth_range * DRAW_FAR_FACTOR])
         if cam.distorted:
             mx, my = cam.distortion_maps()
             ix = np.round(mx).astype(np.int64)
