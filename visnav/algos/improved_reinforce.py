@@ -200,14 +200,12 @@ class Config(CommonConfig):
             raise ConfigError("imitation_hindsight_steps: must not be negative (0 = off)")
         if self.imitation_lookahead < 0:
             raise ConfigError("imitation_lookahead: must not be negative (0 = off)")
-        if self.imitation_lookahead and self.imitation_hindsight_steps:
+        rewriters = [name for name in ("imitation_lookahead", "imitation_hindsight_steps") if getattr(self, name)]
+        if len(rewriters) > 1:
             raise ConfigError("imitation_lookahead: cannot be combined with imitation_hindsight_steps (both "
                               "rewrite the replayed targets)")
-        if self.imitation_lookahead and self.imitation_updates == 0 and self.finetune_imitation_coef == 0:
-            raise ConfigError("imitation_lookahead: rewrites the replay buffer's targets, which is only kept with "
-                              "imitation_updates > 0 or finetune_imitation_coef > 0")
-        if self.imitation_hindsight_steps and self.imitation_updates == 0 and self.finetune_imitation_coef == 0:
-            raise ConfigError("imitation_hindsight_steps: re-prices the replay buffer, which is only kept with "
+        if rewriters and self.imitation_updates == 0 and self.finetune_imitation_coef == 0:
+            raise ConfigError(f"{rewriters[0]}: rewrites the replay buffer's targets, which is only kept with "
                               "imitation_updates > 0 or finetune_imitation_coef > 0")
         try:
             DecisionRule(self.decision_rule, self.interpolation_smoothing)
