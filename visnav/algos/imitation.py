@@ -244,7 +244,9 @@ class LookaheadTargets:
     a short window is a smoother function of the state. The average stops at the episode's end.
 
     The states are written to the buffer at once (so they are replayed at once with their own target) and their
-    targets are replaced in place once ``steps`` more decisions have been labelled.
+    targets are replaced in place once ``steps`` more decisions have been labelled. Measured with β 0 (session 12,
+    docs/training.md) it learned slower than the plain targets: the learner samples from a flat policy, so the
+    next targets mostly correct its own next random moves.
 
     Args:
         buffer: the replay buffer the states were added to.
