@@ -190,8 +190,8 @@ def fit(data_path: str, encoder: str, updates: int, lr: float, batch: int, tempe
     envs = make_vector_env("VisNav-Suite-v0", 1, {"split": "train", "observation_keys": list(keys)})
     policy = make_policy(envs.single_observation_space, envs.single_action_space, encoder, channels_last=True)
     envs.close()
-    aux_head = torch.nn.Linear(policy.fused_dim, train_costs.shape[1])
-    params = [*policy.parameters(), *(aux_head.parameters() if aux_cost_coef > 0 else ())]
+    aux_head = torch.nn.Linear(policy.fused_dim, train_costs.shape[1]) if aux_cost_coef > 0 else None
+    params = [*policy.parameters(), *(aux_head.parameters() if aux_head is not None else ())]
     optimizer = torch.optim.Adam(params, lr=lr, eps=1e-5)
     rng = np.random.default_rng(seed)
     start = time.perf_counter()
@@ -201,7 +201,7 @@ def fit(data_path: str, encoder: str, updates: int, lr: float, batch: int, tempe
         costs = train_costs[idx]
         loss = imitation_loss(policy.actor(features), torch.from_numpy(soft_targets(costs, temperature)),
                               torch.from_numpy(fatal_actions(costs, FATAL)), fatal_coef)
-        if aux_cost_coef > 0:
+        if aux_head is not None:
             excess = torch.from_numpy(np.log1p((costs - costs.min(1, keepdims=True)) / temperature)).float()
             loss = loss + aux_cost_coef * (aux_head(features) - excess).pow(2).mean()
         optimizer.zero_grad(set_to_none=True)

@@ -257,32 +257,44 @@ class LookaheadTargets:
         if steps < 1:
             raise ConfigError("imitation_lookahead: must be at least 1 (0 = off)")
         self.buffer, self.steps = buffer, steps
-        self._pending: list[dict[str, np.ndarray]] = []  # oldest first, one entry per labelled decision
+        self._pending: list[_Window] = []  # oldest first, one per labelled decision; the oldest has waited longest
 
     def add(self, slots: np.ndarray, targets: np.ndarray) -> None:
         """Record the (N,) buffer ``slots`` just written with their (N, A) ``targets``, one per instance, and add
         these targets to the states of the same episodes still waiting."""
-        for entry in self._pending:
-            alive = entry["alive"]
-            entry["sum"][alive] += targets[alive]
-            entry["count"][alive] += 1
-            entry["age"] += 1
-        self._pending.append({"slots": slots.copy(), "position": np.array(self.buffer.written - len(slots)),
-                              "sum": targets.astype(np.float64), "count": np.ones(len(slots)),
-                              "alive": np.ones(len(slots), dtype=bool), "age": 0})
-        while self._pending and self._pending[0]["age"] >= self.steps:
+        for window in self._pending:
+            window.total[window.alive] += targets[window.alive]
+            window.count[window.alive] += 1
+        self._pending.append(_Window(slots.copy(), self.buffer.written - len(slots), targets.astype(np.float64),
+                                     np.ones(len(slots)), np.ones(len(slots), dtype=bool)))
+        if len(self._pending) > self.steps:  # the oldest has now seen its ``steps`` later decisions
             self._finish(self._pending.pop(0))
 
     def end(self, done: np.ndarray) -> None:
         """The instances where ``done`` start a new episode: their later targets are not averaged in."""
-        for entry in self._pending:
-            entry["alive"] &= ~done
+        for window in self._pending:
+            window.alive &= ~done
 
-    def _finish(self, entry: dict[str, np.ndarray]) -> None:
-        if self.buffer.written - int(entry["position"]) > self.buffer.capacity:
+    def _finish(self, window: _Window) -> None:
+        if self.buffer.written - window.position > self.buffer.capacity:
             return  # overwritten meanwhile
-        mean = (entry["sum"] / entry["count"][:, None]).astype(np.float32)
-        self.buffer.targets[entry["slots"]] = mean
+        self.buffer.targets[window.slots] = (window.total / window.count[:, None]).astype(np.float32)
+
+
+@dataclass
+class _Window:
+    """One labelled decision's states waiting in :class:`LookaheadTargets` for their later targets."""
+
+    slots: np.ndarray
+    """(N,) buffer slots of the states."""
+    position: int
+    """The first state's place in the buffer's write order."""
+    total: np.ndarray
+    """(N, A) sum of the targets averaged in so far."""
+    count: np.ndarray
+    """(N,) how many targets that sum holds."""
+    alive: np.ndarray
+    """(N,) bool: the instance's episode has not ended since."""
 
 
 class PhotometricJitter:
