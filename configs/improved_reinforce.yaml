@@ -108,6 +108,11 @@ imitation_memoryless: false
 # keeps it for a while: a swerve the learner starts late, or an action that stays safe only if an exact
 # correction follows at once, then costs more.
 imitation_first_hold: 2
+# Overrides of the labelling planner's local-search settings, by their names in
+# :class:`visnav.algos.planner.LocalPlannerConfig` (e.g. ``{soft_dynamic: 1.6, soft_static: 1.1}``: a teacher
+# that keeps more clearance, so its swerves start earlier); the planner that drives the ``planner`` baseline is
+# not affected; empty = the planner as it drives.
+imitation_planner: {}
 # > 0: this many learner decisions after each labelled state, the cost of the action the learner took there is
 # replaced, in the replay buffer, by the planner's cost of the learner's actual next decisions followed by the
 # planner's best continuation, and the state's target is rebuilt (AggreVaTe-style: the learner's choice priced

@@ -204,14 +204,18 @@ def test_choice_weight_moves_that_share_of_the_soft_target_onto_the_planners_cho
         train("improved-reinforce", "/nonexistent/never", imitation_choice_weight=1.5)
 
 
-def test_labeller_with_a_longer_first_hold_prices_actions_as_that_planner_does():
+@pytest.mark.parametrize(("options", "settings"), [
+    ({"first_hold": 6}, {"first_steps": 6}),
+    ({"planner": {"soft_kerb": 0.6, "soft_static": 1.1}}, {"soft_kerb": 0.6, "soft_static": 1.1}),
+])
+def test_labeller_prices_actions_as_the_planner_it_is_configured_to_be(options, settings):
     from dataclasses import replace
 
     envs = make_vector_env("VisNav-Curve-v0", 2, FAST_ENV)
     envs.reset(seed=4)
-    labeller = ExpertLabeller(envs, temperature=0.15, first_hold=6)
+    labeller = ExpertLabeller(envs, temperature=0.15, **options)
     base = PlannerConfig()
-    reference = ClassicalPlanner(replace(base, local=replace(base.local, first_steps=6)))
+    reference = ClassicalPlanner(replace(base, local=replace(base.local, **settings)))
     reference.reset(envs.sim, 0)
     default = ClassicalPlanner()
     default.reset(envs.sim, 0)
@@ -223,7 +227,16 @@ def test_labeller_with_a_longer_first_hold_prices_actions_as_that_planner_does()
         default.act(envs.sim, 0)
         differs += not np.allclose(default.last_action_costs, reference.last_action_costs)
         envs.step(labels)
-    assert differs > 10  # the hold changes the prices, it is not ignored
+    assert differs > 10  # the setting changes the prices, it is not ignored
+
+
+def test_planner_overrides_are_checked_by_name_and_type():
+    with pytest.raises(ConfigError, match="'imitation_planner.soft_dynamik'"):
+        train("improved-reinforce", "/nonexistent/never", imitation_planner={"soft_dynamik": 1.6})
+    with pytest.raises(ConfigError, match="imitation_planner.soft_dynamic: expected a number"):
+        train("improved-reinforce", "/nonexistent/never", imitation_planner={"soft_dynamic": "far"})
+    with pytest.raises(ConfigError, match="imitation_first_hold"):
+        train("improved-reinforce", "/nonexistent/never", imitation_planner={"first_steps": 4})
 
 
 def test_continuation_cost_of_the_usual_hold_is_the_decisions_cost_of_its_choice():

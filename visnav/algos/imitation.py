@@ -19,6 +19,7 @@ Labels need the privileged simulator state, so this works on visnav's native vec
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -47,17 +48,20 @@ class ExpertLabeller:
         choice_weight: with soft targets, the share of the target put on the action the planner chose
             (``(1 − w)·softmax + w·one-hot``): where first-action costs nearly tie, the planner's choice,
             kept over decisions by its hysteresis, breaks the tie the way it drives; 0 = soft targets only.
+        planner: overrides of the labelling planner's local-search settings (field name → value of
+            :class:`~visnav.algos.planner.LocalPlannerConfig`, e.g. ``{"soft_dynamic": 1.6}``), applied
+            before ``memoryless`` and ``first_hold``; ``None`` = the planner as it drives.
 
     Raises:
-        ConfigError: the env is not visnav's native vector env, the temperature is negative or the
-            choice weight is outside [0, 1].
+        ConfigError: the env is not visnav's native vector env, the temperature is negative, the
+            choice weight is outside [0, 1] or an override names no planner setting.
     """
 
     def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False, first_hold: int = 2,
-                 choice_weight: float = 0.0) -> None:
+                 choice_weight: float = 0.0, planner: Mapping[str, Any] | None = None) -> None:
         from dataclasses import replace
 
-        from visnav.algos.planner import BatchExpert, PlannerConfig
+        from visnav.algos.planner import BatchExpert, PlannerConfig, labelling_planner_settings
 
         sim = getattr(getattr(envs, "unwrapped", envs), "sim", None)
         if sim is None:
@@ -68,7 +72,8 @@ class ExpertLabeller:
             raise ConfigError(f"imitation_choice_weight: {choice_weight} is outside [0, 1]")
         self.sim = sim
         self.choice_weight = choice_weight
-        config = PlannerConfig().memoryless() if memoryless else PlannerConfig()
+        config = PlannerConfig(local=labelling_planner_settings(planner))
+        config = config.memoryless() if memoryless else config
         self.expert = BatchExpert(replace(config, local=replace(config.local, first_steps=first_hold)))
         self.temperature = temperature
         self.costs: np.ndarray | None = None  # (N, 6) planner costs of the last call

@@ -27,7 +27,7 @@ action is executed instead of the policy's (DAgger). After the warm start,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -125,6 +125,11 @@ class Config(CommonConfig):
     (its ``first_steps``; 2 = the planner as it drives). Longer holds price an action by what happens when the
     learner keeps it for a while: a swerve the learner starts late, or an action that stays safe only if an
     exact correction follows at once, then costs more."""
+    imitation_planner: dict[str, Any] = field(default_factory=dict)
+    """Overrides of the labelling planner's local-search settings, by their names in
+    :class:`visnav.algos.planner.LocalPlannerConfig` (e.g. ``{soft_dynamic: 1.6, soft_static: 1.1}``: a teacher
+    that keeps more clearance, so its swerves start earlier); the planner that drives the
+    ``planner`` baseline is not affected; empty = the planner as it drives."""
     imitation_hindsight_steps: int = 0
     """> 0: this many learner decisions after each labelled state, the cost of the action the learner took there
     is replaced, in the replay buffer, by the planner's cost of the learner's actual next decisions followed by
@@ -196,6 +201,9 @@ class Config(CommonConfig):
             raise ConfigError(f"imitation_choice_weight: {self.imitation_choice_weight} is outside [0, 1]")
         if self.imitation_first_hold < 1:
             raise ConfigError("imitation_first_hold: must be at least 1")
+        from visnav.algos.planner import labelling_planner_settings
+
+        labelling_planner_settings(self.imitation_planner)  # validates the overrides
         if self.imitation_hindsight_steps < 0:
             raise ConfigError("imitation_hindsight_steps: must not be negative (0 = off)")
         if self.imitation_lookahead < 0:
@@ -258,7 +266,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     labeller = None
     if cfg.imitation_steps > step:
         labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless,
-                                  cfg.imitation_first_hold, cfg.imitation_choice_weight)
+                                  cfg.imitation_first_hold, cfg.imitation_choice_weight, cfg.imitation_planner)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     hindsight = None
