@@ -24,6 +24,31 @@ def test_evaluate_planner_json(capsys, tmp_path):
     assert out["accuracy"] == pytest.approx(100.0)
 
 
+def test_planner_set_changes_the_planner_it_evaluates_and_labels_with(capsys, tmp_path):
+    runs = {}
+    for name, extra in (("default", []), ("stiff", ["--planner-set", "steer_cost=1.0"])):
+        records = tmp_path / f"{name}.jsonl"
+        assert main(["evaluate", "--planner", "--suite", "sim/curve", "--split", "test", "--episodes", "1",
+                     "--expert", "--records", str(records), "--json", *extra]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["accuracy"] == pytest.approx(100.0)  # the expert is the same, re-configured planner
+        runs[name] = np.asarray(read_jsonl(records)[0].action)
+    # steering costs 50x more: the planner turns less often in a curve
+    assert np.count_nonzero(np.isin(runs["stiff"], [1, 2, 3, 4])) < np.count_nonzero(np.isin(runs["default"],
+                                                                                              [1, 2, 3, 4]))
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--planner", "--planner-set", "steer_cots=1"], "'--planner-set.steer_cots'"),
+    (["--planner", "--planner-set", "steer_cost"], "KEY=VALUE"),
+    (["--pretrained", "--planner-set", "steer_cost=1"], "needs --planner or --expert"),
+])
+def test_bad_planner_set_is_one_line_exit_2(args, message, capsys):
+    assert main(["evaluate", *args, "--suite", "sim", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
 @pytest.fixture
 def checkpoint(straight_checkpoint):
     return straight_checkpoint

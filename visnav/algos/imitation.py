@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from visnav.config import ConfigError
+from visnav.config import ConfigError, from_dict
 
 if TYPE_CHECKING:
     from visnav.algos.planner import ClassicalPlanner, DecisionSnapshot
@@ -61,7 +61,7 @@ class ExpertLabeller:
                  choice_weight: float = 0.0, planner: Mapping[str, Any] | None = None) -> None:
         from dataclasses import replace
 
-        from visnav.algos.planner import BatchExpert, PlannerConfig, labelling_planner_settings
+        from visnav.algos.planner import BatchExpert, LocalPlannerConfig, PlannerConfig
 
         sim = getattr(getattr(envs, "unwrapped", envs), "sim", None)
         if sim is None:
@@ -72,7 +72,7 @@ class ExpertLabeller:
             raise ConfigError(f"imitation_choice_weight: {choice_weight} is outside [0, 1]")
         self.sim = sim
         self.choice_weight = choice_weight
-        config = PlannerConfig(local=labelling_planner_settings(planner))
+        config = PlannerConfig(local=from_dict(LocalPlannerConfig, planner, prefix="imitation_planner"))
         config = config.memoryless() if memoryless else config
         self.expert = BatchExpert(replace(config, local=replace(config.local, first_steps=first_hold)))
         self.temperature = temperature

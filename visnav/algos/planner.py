@@ -25,7 +25,7 @@ import itertools
 import json
 import time
 import weakref
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -35,7 +35,6 @@ import numpy as np
 from visnav.algos.planning import rollout as RO
 from visnav.algos.planning.maps import MapConfig, PlanningMap, build_planning_map, descend
 from visnav.algos.planning.rollout import COST_COLS, STATE_COLS, choose, evaluate_sequences
-from visnav.config import ConfigError, from_dict
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION, discrete_wheel_table
@@ -143,22 +142,6 @@ class LocalPlannerConfig:
             k = min(max(1, int(round(seconds * decision_hz))), total - 1)
             rows.append(((action, RO.PURSUIT), (k, total - k)))
         return (np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows], dtype=np.int64))
-
-
-def labelling_planner_settings(overrides: Mapping[str, Any] | None) -> LocalPlannerConfig:
-    """The local planner's settings with a training config's ``imitation_planner`` overrides applied.
-
-    Args:
-        overrides: field name of :class:`LocalPlannerConfig` → value; ``None`` or empty = the defaults.
-
-    Raises:
-        ConfigError: a key names no setting (the message names it), a value has the wrong type, or the
-            key is ``first_steps``, which the training option ``imitation_first_hold`` sets.
-    """
-    overrides = dict(overrides or {})
-    if "first_steps" in overrides:
-        raise ConfigError("imitation_planner.first_steps: set it with the option imitation_first_hold")
-    return from_dict(LocalPlannerConfig, overrides, prefix="imitation_planner")
 
 
 @dataclass(frozen=True)

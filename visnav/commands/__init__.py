@@ -14,6 +14,34 @@ class CLIError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
+def parse_assignments(items: list[str], flag: str = "--set") -> dict[str, Any]:
+    """``KEY=VALUE`` options as a nested dict: values are parsed as YAML, dotted keys nest
+    (``env_kwargs.width=32`` → ``{"env_kwargs": {"width": 32}}``).
+
+    Raises:
+        CLIError: an item without ``=`` or a value that is not YAML, naming ``flag``.
+    """
+    import yaml
+
+    from visnav.config import parse_yaml
+
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise CLIError(f"{flag} expects KEY=VALUE, got {item!r}")
+        key, raw = item.split("=", 1)
+        try:
+            value = parse_yaml(raw)
+        except yaml.YAMLError as exc:
+            raise CLIError(f"{flag} {key}: cannot parse {raw!r}") from exc
+        node = out
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
 def add_policy_source(parser: argparse.ArgumentParser, checkpoint_help: str,
                       planner: bool = False) -> argparse._MutuallyExclusiveGroup:
     """The required ``--checkpoint PATH | --pretrained`` choice (and ``--planner`` when ``planner``).

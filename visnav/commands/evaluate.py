@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+from functools import partial
 from pathlib import Path
 
-from visnav.commands import CLIError, add_policy_source, load_agent_arg
+from visnav.commands import CLIError, add_policy_source, load_agent_arg, parse_assignments
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -27,10 +28,11 @@ def _run(args: argparse.Namespace) -> None:
         get_suite(args.suite, args.split)
     except KeyError as exc:
         raise CLIError(exc.args[0]) from exc
+    planner_config = _planner_config(args)
     if args.planner:
         from visnav.algos.planner import PlannerAgent
 
-        factory, algo, env_kwargs = PlannerAgent, "planner", {"width": 32, "height": 32}
+        factory, algo, env_kwargs = partial(PlannerAgent, config=planner_config), "planner", {"width": 32, "height": 32}
     else:
         agent = load_agent_arg(args, _decision(args))
         algo = agent.meta.get("algo", "agent") if isinstance(agent.meta.get("algo"), str) else "agent"
@@ -39,7 +41,7 @@ def _run(args: argparse.Namespace) -> None:
     if args.expert:
         from visnav.algos.planner import PlannerAgent
 
-        expert = PlannerAgent
+        expert = partial(PlannerAgent, config=planner_config)
     records = Path(args.records) if args.records else None
     if records is not None:
         records.parent.mkdir(parents=True, exist_ok=True)
@@ -58,6 +60,18 @@ def _run(args: argparse.Namespace) -> None:
         print(f"{key:28s} {value:.3f}" if isinstance(value, float) else f"{key:28s} {value}")
     if records is not None:
         print(f"per-episode records: {records.resolve()}")
+
+
+def _planner_config(args: argparse.Namespace):
+    """The planner of ``--planner`` / ``--expert`` with the ``--planner-set`` settings applied."""
+    from visnav.algos.planner import LocalPlannerConfig, PlannerConfig
+    from visnav.config import from_dict
+
+    if args.planner_set and not (args.planner or args.expert):
+        raise CLIError("--planner-set: needs --planner or --expert")
+    local = from_dict(LocalPlannerConfig, parse_assignments(args.planner_set or [], "--planner-set"),
+                      prefix="--planner-set")
+    return PlannerConfig(local=local)
 
 
 def _decision(args: argparse.Namespace):
@@ -87,6 +101,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor-noise streams")
     p.add_argument("--expert", action="store_true",
                    help="label every step with the planner's action (decision accuracy / recall)")
+    p.add_argument("--planner-set", action="append", metavar="KEY=VALUE",
+                   help="a local-planner setting of --planner / --expert (a field of "
+                        "visnav.algos.planner.LocalPlannerConfig, e.g. soft_dynamic=1.6), to check a labelling "
+                        "teacher before training with imitation_planner; repeatable")
     p.add_argument("--records", help="write one JSON line per episode (EpisodeTrace) to this file")
     p.add_argument("--json", action="store_true", help="print one JSON object (nsr in percent, episodes, metrics)")
     p.add_argument("--decision", choices=["argmax", "interpolation"], default=None,

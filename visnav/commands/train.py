@@ -13,34 +13,13 @@ from __future__ import annotations
 import argparse
 import json
 
-import yaml
-
-from visnav.commands import CLIError
-from visnav.config import parse_yaml
-
-
-def _parse_set(items: list[str]) -> dict:
-    out: dict = {}
-    for item in items:
-        if "=" not in item:
-            raise CLIError(f"--set expects KEY=VALUE, got {item!r}")
-        key, raw = item.split("=", 1)
-        try:
-            value = parse_yaml(raw)
-        except yaml.YAMLError as exc:
-            raise CLIError(f"--set {key}: cannot parse {raw!r}") from exc
-        node = out
-        parts = key.strip().split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    return out
+from visnav.commands import parse_assignments
 
 
 def _run(args: argparse.Namespace) -> None:
     from visnav.train import train
 
-    overrides = _parse_set(args.set or [])
+    overrides = parse_assignments(args.set or [])
     flags = {"env_id": args.env, "total_steps": args.steps, "seed": args.seed, "num_envs": args.num_envs,
              "eval_every": args.eval_every, "encoder": args.encoder}
     overrides.update({k: v for k, v in flags.items() if v is not None})
