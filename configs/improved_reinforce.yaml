@@ -109,9 +109,10 @@ imitation_memoryless: false
 # correction follows at once, then costs more.
 imitation_first_hold: 2
 # Overrides of the labelling planner's local-search settings, by their names in
-# :class:`visnav.algos.planner.LocalPlannerConfig` (e.g. ``{soft_dynamic: 1.6, soft_static: 1.1}``: a teacher
-# that keeps more clearance, so its swerves start earlier); the planner that drives the ``planner`` baseline is
-# not affected; empty = the planner as it drives.
+# :class:`visnav.algos.planner.LocalPlannerConfig` (e.g. ``{steer_cost: 0.0}``); the planner baseline is not
+# affected; empty = the planner as it drives. Check a teacher on its own first (``visnav evaluate --planner
+# --planner-set KEY=VALUE``): its tuning is tight, e.g. ``soft_dynamic: 1.6`` (more clearance to agents) makes
+# the planner itself time out in 12 % of the sim test instances.
 imitation_planner: {}
 # > 0: this many learner decisions after each labelled state, the cost of the action the learner took there is
 # replaced, in the replay buffer, by the planner's cost of the learner's actual next decisions followed by the
