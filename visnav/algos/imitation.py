@@ -29,7 +29,27 @@ import torch
 from visnav.config import ConfigError, from_dict
 
 if TYPE_CHECKING:
-    from visnav.algos.planner import ClassicalPlanner, DecisionSnapshot
+    from visnav.algos.planner import ClassicalPlanner, DecisionSnapshot, PlannerConfig
+
+
+def labelling_planner(overrides: Mapping[str, Any] | None = None, memoryless: bool = False,
+                      first_hold: int = 2) -> PlannerConfig:
+    """The configuration of the planner that labels imitation states (see :class:`ExpertLabeller`'s arguments).
+
+    Raises:
+        ConfigError: an override names no :class:`~visnav.algos.planner.LocalPlannerConfig` setting (the
+            message names it), has the wrong type, or is ``first_steps``, which ``first_hold`` sets.
+    """
+    from dataclasses import replace
+
+    from visnav.algos.planner import LocalPlannerConfig, PlannerConfig
+
+    overrides = dict(overrides or {})
+    if "first_steps" in overrides:
+        raise ConfigError("imitation_planner.first_steps: set it with the option imitation_first_hold")
+    config = PlannerConfig(local=from_dict(LocalPlannerConfig, overrides, prefix="imitation_planner"))
+    config = config.memoryless() if memoryless else config
+    return replace(config, local=replace(config.local, first_steps=first_hold))
 
 
 class ExpertLabeller:
@@ -54,14 +74,13 @@ class ExpertLabeller:
 
     Raises:
         ConfigError: the env is not visnav's native vector env, the temperature is negative, the
-            choice weight is outside [0, 1] or an override names no planner setting.
+            choice weight is outside [0, 1] or an override is not a planner setting (see
+            :func:`labelling_planner`).
     """
 
     def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False, first_hold: int = 2,
                  choice_weight: float = 0.0, planner: Mapping[str, Any] | None = None) -> None:
-        from dataclasses import replace
-
-        from visnav.algos.planner import BatchExpert, LocalPlannerConfig, PlannerConfig
+        from visnav.algos.planner import BatchExpert
 
         sim = getattr(getattr(envs, "unwrapped", envs), "sim", None)
         if sim is None:
@@ -72,9 +91,7 @@ class ExpertLabeller:
             raise ConfigError(f"imitation_choice_weight: {choice_weight} is outside [0, 1]")
         self.sim = sim
         self.choice_weight = choice_weight
-        config = PlannerConfig(local=from_dict(LocalPlannerConfig, planner, prefix="imitation_planner"))
-        config = config.memoryless() if memoryless else config
-        self.expert = BatchExpert(replace(config, local=replace(config.local, first_steps=first_hold)))
+        self.expert = BatchExpert(labelling_planner(planner, memoryless, first_hold))
         self.temperature = temperature
         self.costs: np.ndarray | None = None  # (N, 6) planner costs of the last call
 

@@ -43,11 +43,12 @@ from visnav.algos.imitation import (
     PhotometricJitter,
     fatal_actions,
     imitation_loss,
+    labelling_planner,
     takeover_mask,
 )
 from visnav.algos.run import Run
 from visnav.algos.torch_base import adam, decide, linear, make_policy, obs_tensor, pack, unpack
-from visnav.config import ConfigError, from_dict
+from visnav.config import ConfigError
 from visnav.envs.decision import DecisionRule
 
 
@@ -202,11 +203,7 @@ class Config(CommonConfig):
             raise ConfigError(f"imitation_choice_weight: {self.imitation_choice_weight} is outside [0, 1]")
         if self.imitation_first_hold < 1:
             raise ConfigError("imitation_first_hold: must be at least 1")
-        from visnav.algos.planner import LocalPlannerConfig
-
-        if "first_steps" in self.imitation_planner:
-            raise ConfigError("imitation_planner.first_steps: set it with the option imitation_first_hold")
-        from_dict(LocalPlannerConfig, self.imitation_planner, prefix="imitation_planner")  # names a bad key
+        labelling_planner(self.imitation_planner)  # names a bad override
         if self.imitation_hindsight_steps < 0:
             raise ConfigError("imitation_hindsight_steps: must not be negative (0 = off)")
         if self.imitation_lookahead < 0:

@@ -28,20 +28,14 @@ def _run(args: argparse.Namespace) -> None:
         get_suite(args.suite, args.split)
     except KeyError as exc:
         raise CLIError(exc.args[0]) from exc
-    planner_config = _planner_config(args)
+    planner = _planner_factory(args)
     if args.planner:
-        from visnav.algos.planner import PlannerAgent
-
-        factory, algo, env_kwargs = partial(PlannerAgent, config=planner_config), "planner", {"width": 32, "height": 32}
+        factory, algo, env_kwargs = planner, "planner", {"width": 32, "height": 32}
     else:
         agent = load_agent_arg(args, _decision(args))
         algo = agent.meta.get("algo", "agent") if isinstance(agent.meta.get("algo"), str) else "agent"
         factory, env_kwargs = (lambda env: agent), agent.env_kwargs
-    expert = None
-    if args.expert:
-        from visnav.algos.planner import PlannerAgent
-
-        expert = partial(PlannerAgent, config=planner_config)
+    expert = planner if args.expert else None
     records = Path(args.records) if args.records else None
     if records is not None:
         records.parent.mkdir(parents=True, exist_ok=True)
@@ -62,16 +56,16 @@ def _run(args: argparse.Namespace) -> None:
         print(f"per-episode records: {records.resolve()}")
 
 
-def _planner_config(args: argparse.Namespace):
-    """The planner of ``--planner`` / ``--expert`` with the ``--planner-set`` settings applied."""
-    from visnav.algos.planner import LocalPlannerConfig, PlannerConfig
+def _planner_factory(args: argparse.Namespace):
+    """The agent factory of ``--planner`` / ``--expert``: the planner with the ``--planner-set`` settings."""
+    from visnav.algos.planner import LocalPlannerConfig, PlannerAgent, PlannerConfig
     from visnav.config import from_dict
 
     if args.planner_set and not (args.planner or args.expert):
         raise CLIError("--planner-set: needs --planner or --expert")
     local = from_dict(LocalPlannerConfig, parse_assignments(args.planner_set or [], "--planner-set"),
                       prefix="--planner-set")
-    return PlannerConfig(local=local)
+    return partial(PlannerAgent, config=PlannerConfig(local=local))
 
 
 def _decision(args: argparse.Namespace):
