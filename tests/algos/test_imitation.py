@@ -207,6 +207,7 @@ def test_choice_weight_moves_that_share_of_the_soft_target_onto_the_planners_cho
 @pytest.mark.parametrize(("options", "settings"), [
     ({"first_hold": 6}, {"first_steps": 6}),
     ({"planner": {"soft_kerb": 0.6, "soft_static": 1.1}}, {"soft_kerb": 0.6, "soft_static": 1.1}),
+    ({"planner": {"continuation_temperature": 0.3}}, {"continuation_temperature": 0.3}),
 ])
 def test_labeller_prices_actions_as_the_planner_it_is_configured_to_be(options, settings):
     from dataclasses import replace
@@ -237,6 +238,8 @@ def test_planner_overrides_are_checked_by_name_and_type():
         train("improved-reinforce", "/nonexistent/never", imitation_planner={"soft_dynamic": "far"})
     with pytest.raises(ConfigError, match="imitation_first_hold"):
         train("improved-reinforce", "/nonexistent/never", imitation_planner={"first_steps": 4})
+    with pytest.raises(ConfigError, match="imitation_planner: continuation_temperature must be >= 0"):
+        train("improved-reinforce", "/nonexistent/never", imitation_planner={"continuation_temperature": -1.0})
 
 
 def test_continuation_cost_of_the_usual_hold_is_the_decisions_cost_of_its_choice():

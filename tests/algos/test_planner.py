@@ -5,15 +5,19 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import visnav  # noqa: F401
 from tests.conftest import obstacle_row, straight_world
 from visnav.algos.planner import (
     BatchExpert,
     ClassicalPlanner,
+    LocalPlannerConfig,
     PlannerAgent,
     PlannerConfig,
     _shift_plan,
+    action_costs_of,
     candidate_sequences,
     expert_action,
     is_deadlocked,
@@ -157,6 +161,60 @@ def test_memoryless_planner_decides_from_the_state_alone():
         venv.step(rng.integers(0, 3, size=1))
     assert differs > 0
     venv.close()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5), st.floats(0.0, 1200.0)), min_size=1, max_size=60),
+       st.floats(0.01, 5.0))
+def test_soft_action_costs_lie_between_the_cheapest_and_the_mean(rows, temperature):
+    first = np.array([a for a, _ in rows])
+    total = np.array([c for _, c in rows])
+    cheapest = action_costs_of(first, total)
+    soft = action_costs_of(first, total, temperature)
+    for action in range(6):
+        costs = total[first == action]
+        if costs.size == 0:
+            assert cheapest[action] == np.inf and soft[action] == np.inf
+            continue
+        assert cheapest[action] == costs.min()
+        assert costs.min() - 1e-9 <= soft[action] <= costs.mean() + 1e-6
+        # the soft minimum exceeds the cheapest by at most T·log(n): one cheap continuation among n
+        assert soft[action] <= costs.min() + temperature * np.log(costs.size) + 1e-6
+
+
+def test_soft_action_costs_price_a_first_action_by_how_many_continuations_keep_it_safe():
+    # straight (2): one safe continuation of three; the slight turn (1): three of three, 0.05 dearer each.
+    first = np.array([2, 2, 2, 1, 1, 1])
+    total = np.array([0.0, 1000.0, 1000.0, 0.05, 0.05, 0.05])
+    cheapest = action_costs_of(first, total)
+    assert cheapest[2] < cheapest[1]
+    soft = action_costs_of(first, total, 0.3)
+    np.testing.assert_allclose(soft[2], 0.3 * np.log(3.0), rtol=1e-9)
+    np.testing.assert_allclose(soft[1], 0.05, rtol=1e-9)
+    assert soft[1] < soft[2]
+    assert np.all(np.isinf(soft[[0, 3, 4, 5]]))
+
+
+def test_continuation_temperature_changes_the_labels_not_the_driving():
+    venv = gym.make_vec("VisNav-Curve-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32, height=32)
+    venv.reset(seed=4)
+    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
+    soft_config = PlannerConfig(local=LocalPlannerConfig(continuation_temperature=0.3))
+    usual, soft = ClassicalPlanner(), ClassicalPlanner(soft_config)
+    usual.reset(sim, 0)
+    soft.reset(sim, 0)
+    raised = 0
+    for _ in range(40):
+        action = usual.act(sim, 0)
+        assert soft.act(sim, 0) == action
+        assert np.isfinite(soft.last_action_costs).all()
+        assert np.all(soft.last_action_costs >= usual.last_action_costs - 1e-9)
+        raised += np.ptp(soft.last_action_costs - usual.last_action_costs) > 1e-3
+        venv.step(np.array([action]))
+    assert raised > 10
+    venv.close()
+    with pytest.raises(ValueError, match="continuation_temperature"):
+        LocalPlannerConfig(continuation_temperature=-0.1)
 
 
 def test_expert_action_convenience_is_deterministic():

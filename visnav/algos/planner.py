@@ -84,6 +84,13 @@ class LocalPlannerConfig:
         warm_start: add the previous decision's plan, shifted by one step, to the candidates.
             With ``switch_cost`` 0 and no warm start a decision depends on the current state only
             (no hysteresis), which is what an imitation label should be.
+        continuation_temperature: how :attr:`ClassicalPlanner.last_action_costs` prices a first action
+            from the candidates that start with it: 0 = the cheapest (what the planner drives, since it
+            will go on with its own best continuation); > 0 = their soft minimum at this temperature
+            (cost units), ``m − T·log(mean(exp(−(c − m) / T)))``, the cost under a Boltzmann choice among
+            the continuations (a soft Bellman backup). It prices a first action that only an exact
+            follow-up rescues above one that many follow-ups keep safe, which is what an imitation label
+            for a learner that does not plan ahead should say. The planner's own decisions do not change.
     """
 
     horizon_s: float = 2.67
@@ -112,6 +119,11 @@ class LocalPlannerConfig:
     switch_cost: float = 0.05
     steer_cost: float = 0.02
     warm_start: bool = True
+    continuation_temperature: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.continuation_temperature >= 0.0:
+            raise ValueError(f"continuation_temperature must be >= 0, got {self.continuation_temperature}")
 
     def cost_vector(self) -> np.ndarray:
         """The parameter vector of :func:`~visnav.algos.planning.rollout.evaluate_sequences`."""
@@ -264,9 +276,10 @@ class ClassicalPlanner:
         map_time: wall-clock seconds spent building the last planning map (not part of a
             decision; cached per world).
         last_costs: costs of the candidates at the last decision.
-        last_action_costs: (6,) the lowest candidate cost of each first action at the last decision
-            (the chosen action's is exact; the others are lower bounds where the trap check did not
-            reach them). Their softmax gives imitation targets that rank every action, not just the best.
+        last_action_costs: (6,) the cost of each first action at the last decision: its cheapest
+            candidate's (the chosen action's is exact; the others are lower bounds where the trap check did
+            not reach them), or their soft minimum (``continuation_temperature``). Their softmax gives
+            imitation targets that rank every action, not just the best.
     """
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
@@ -408,9 +421,7 @@ class ClassicalPlanner:
             self._params, self._prev_action, self._cost[:n_cand], self._hit[:n_cand], self._trapped[:n_cand],
             self._end[:n_cand])
         self.last_costs = total
-        action_costs = self.last_action_costs
-        action_costs[:] = np.inf
-        np.minimum.at(action_costs, first, total)
+        self.last_action_costs[:] = action_costs_of(first, total, cfg.continuation_temperature)
         self._plan = (sequences[best].copy(), segments[best].copy())
         if first[best] != sequences[best, 0] or not cfg.warm_start:
             self._plan = None  # a pursuit segment is re-planned from scratch
@@ -526,6 +537,25 @@ class ClassicalPlanner:
     def planning_time_stats(self) -> dict[str, float]:
         """Median and p95 of the per-decision planning time in milliseconds."""
         return planning_time_stats(self.planning_times)
+
+
+def action_costs_of(first: np.ndarray, total: np.ndarray, temperature: float = 0.0) -> np.ndarray:
+    """(6,) the cost of each first action over the candidates that start with it (inf where none does).
+
+    Args:
+        first: (C,) every candidate's first action.
+        total: (C,) its cost.
+        temperature: 0 = the cheapest candidate's cost; > 0 = the soft minimum
+            (:attr:`LocalPlannerConfig.continuation_temperature`).
+    """
+    costs = np.full(N_ACTIONS, np.inf)
+    np.minimum.at(costs, first, total)
+    if temperature <= 0.0:
+        return costs
+    for action in np.flatnonzero(np.isfinite(costs)):
+        excess = total[first == action] - costs[action]
+        costs[action] -= temperature * np.log(np.mean(np.exp(-excess / temperature)))
+    return costs
 
 
 def _shift_plan(plan: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
