@@ -128,10 +128,11 @@ expert_mix_start: 0.5
 # need shortly (:class:`visnav.algos.imitation.LookaheadTargets`); 0 = each state keeps its own target. Needs
 # the replay buffer; not combinable with ``imitation_hindsight_steps``.
 imitation_lookahead: 0
-# During the warm start the learner drives its arg-max action (ε-greedy still applies) instead of a sample of
-# its softmax, so the labelled states are those of the greedy policy that is evaluated and shipped; False =
-# sample, as the policy-gradient update needs (the warm start imitates, so it does not).
-imitation_greedy_rollout: false
+# During the warm start the learner drives a sample of ``softmax(logits / T)`` (ε-greedy still applies): 1 = its
+# own softmax, as the policy-gradient update needs; 0 = its arg-max, so the labelled states are those of the
+# greedy policy that is evaluated and shipped; in between, samples closer to the greedy path (the warm start
+# imitates, so the executed action only decides which states get labelled).
+imitation_rollout_temperature: 1.0
 # During the warm start, where the planner's cost of the action about to be executed exceeds the cheapest
 # action's by more than this (cost units: a trap ~300, a predicted collision ~1000), the planner's action is
 # executed instead — an expert intervention as in HG-DAgger (Kelly et al. 2019), which keeps the learner's

@@ -514,14 +514,28 @@ def test_greedy_rollout_drives_the_arg_max_during_the_warm_start_only(tmp_path, 
     # β = 0 and ε = 0: the executed action is the learner's own; 30 rollout steps imitating, 10 fine-tuning
     train("improved-reinforce", tmp_path / "run", env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=320,
           num_envs=8, imitation_steps=240, imitation_updates=0, expert_mix_start=0.0, epsilon_start=0.0,
-          epsilon_end=0.0, imitation_temperature=0.15, imitation_greedy_rollout=greedy_rollout, eval_every=0,
-          eval_episodes=2, seed=0, progress=False, checkpoint_every=0)
+          epsilon_end=0.0, imitation_temperature=0.15, imitation_rollout_temperature=0.0 if greedy_rollout else 1.0,
+          eval_every=0, eval_episodes=2, seed=0, progress=False, checkpoint_every=0)
     assert len(seen) == 40
     if greedy_rollout:
         assert all(seen[:30])
     else:  # samples of an untrained actor's near-uniform softmax over 6 actions rarely match all 8 arg-maxes
         assert not any(seen[:30])
     assert not all(seen[30:])  # the policy-gradient fine-tune samples
+
+
+def test_rollout_temperature_sharpens_the_behaviour_policy():
+    from visnav.algos.improved_reinforce import behaviour_action
+
+    torch.manual_seed(0)
+    logits = torch.log(torch.tensor([[0.4, 0.3, 0.1, 0.1, 0.05, 0.05]])).repeat(20000, 1)
+    for temperature in (1.0, 0.5):
+        counts = np.bincount(behaviour_action(logits, temperature).numpy(), minlength=6) / len(logits)
+        expected = torch.softmax(logits[0] / temperature, 0).numpy()
+        np.testing.assert_allclose(counts, expected, atol=0.015)
+    assert (behaviour_action(logits, 0.0) == 0).all()
+    with pytest.raises(ConfigError, match="imitation_rollout_temperature"):
+        train("improved-reinforce", "/nonexistent/never", imitation_rollout_temperature=-0.5)
 
 
 def _lookahead_run(steps: int, targets: list[np.ndarray], dones: list[np.ndarray], capacity: int = 100):

@@ -146,10 +146,11 @@ class Config(CommonConfig):
     next ``k`` targets along the learner's path in the same episode, so mass moves onto a swerve the planner
     will need shortly (:class:`visnav.algos.imitation.LookaheadTargets`); 0 = each state keeps its own target.
     Needs the replay buffer; not combinable with ``imitation_hindsight_steps``."""
-    imitation_greedy_rollout: bool = False
-    """During the warm start the learner drives its arg-max action (ε-greedy still applies) instead of a sample
-    of its softmax, so the labelled states are those of the greedy policy that is evaluated and shipped; False =
-    sample, as the policy-gradient update needs (the warm start imitates, so it does not)."""
+    imitation_rollout_temperature: float = 1.0
+    """During the warm start the learner drives a sample of ``softmax(logits / T)`` (ε-greedy still applies):
+    1 = its own softmax, as the policy-gradient update needs; 0 = its arg-max, so the labelled states are those
+    of the greedy policy that is evaluated and shipped; in between, samples closer to the greedy path (the warm
+    start imitates, so the executed action only decides which states get labelled)."""
     takeover_margin: float = 0.0
     """During the warm start, where the planner's cost of the action about to be executed exceeds the cheapest
     action's by more than this (cost units: a trap ~300, a predicted collision ~1000), the planner's action is
@@ -203,6 +204,8 @@ class Config(CommonConfig):
             raise ConfigError(f"imitation_choice_weight: {self.imitation_choice_weight} is outside [0, 1]")
         if self.imitation_first_hold < 1:
             raise ConfigError("imitation_first_hold: must be at least 1")
+        if not self.imitation_rollout_temperature >= 0:
+            raise ConfigError("imitation_rollout_temperature: must not be negative (0 = arg-max)")
         labelling_planner(self.imitation_planner)  # names a bad override
         if self.imitation_hindsight_steps < 0:
             raise ConfigError("imitation_hindsight_steps: must not be negative (0 = off)")
@@ -243,6 +246,13 @@ def advantages(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor,
         adv[t] = running
         next_value = values[t]
     return adv
+
+
+def behaviour_action(logits: torch.Tensor, temperature: float) -> torch.Tensor:
+    """(N,) actions sampled from ``softmax(logits / temperature)``; the arg-max at temperature 0."""
+    if temperature == 0:
+        return logits.argmax(1)
+    return torch.distributions.Categorical(logits=logits / temperature).sample()
 
 
 def train(cfg: Config, run: Run) -> dict[str, Any]:
@@ -291,7 +301,10 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         for _ in range(cfg.n_steps):
             logits, value = policy(obs_tensor(obs))
             dist = torch.distributions.Categorical(logits=logits)
-            action = logits.argmax(1) if imitating and cfg.imitation_greedy_rollout else dist.sample()
+            if imitating and cfg.imitation_rollout_temperature != 1.0:
+                action = behaviour_action(logits.detach(), cfg.imitation_rollout_temperature)
+            else:
+                action = dist.sample()
             explore = torch.from_numpy(rng.random(cfg.num_envs) < epsilon)
             if explore.any():
                 action = torch.where(explore, torch.from_numpy(rng.integers(0, n_actions, cfg.num_envs)), action)
