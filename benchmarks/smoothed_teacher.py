@@ -1,0 +1,108 @@
+"""How well does the *local mean* of the planner's soft targets drive? A bound on reactive imitation.
+
+Session 12 (docs/training.md) found that a policy fitted to the planner's soft targets learns their local
+mean: states a camera cannot tell apart get the average of their targets. This script drives that mean
+directly, without any learning: at every decision the planner (memoryless, so that the extra evaluations
+leave no trace in its state) prices its 6 first actions at the true robot pose and at ``--samples − 1``
+poses jittered by ``N(0, σ_xy)`` in position and ``N(0, σ_yaw)`` in heading, the soft targets
+``softmax(−(c − min c) / T)`` of all of them are averaged, and the robot drives their arg-max.
+
+If the blurred teacher drives about as well as the trained policies (~82 % on the sim test split), the
+limit of the imitation recipe is the teacher's decision function under blur, and no learner fits its way
+past it; if it still drives near the planner's ~98 %, the learner loses on its own (its own errors
+compound, or it blurs more than pose jitter does).
+
+Example::
+
+    python benchmarks/smoothed_teacher.py --episodes 100 --samples 8 --sigma-xy 0.05 --sigma-yaw 3
+    python benchmarks/smoothed_teacher.py --episodes 100 --samples 1   # the memoryless planner itself
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import numpy as np
+
+from visnav.algos.imitation import soft_targets
+from visnav.algos.planner import ClassicalPlanner, PlannerConfig
+from visnav.eval.runner import evaluate
+from visnav.sim import kernels as K
+
+
+class SmoothedPlannerAgent:
+    """Drives the arg-max of the planner's soft targets averaged over jittered robot poses.
+
+    Args:
+        env: the single env the agent drives (the planner reads its simulator, instance 0).
+        samples: poses priced per decision, the true one first.
+        sigma_xy: standard deviation of the position jitter, metres.
+        sigma_yaw_deg: standard deviation of the heading jitter, degrees.
+        temperature: soft-target temperature (cost units; the recipe's 0.15).
+        seed: seed of the jitter.
+    """
+
+    def __init__(self, env, samples: int, sigma_xy: float, sigma_yaw_deg: float, temperature: float,
+                 seed: int) -> None:
+        self.env = env
+        self.planner = ClassicalPlanner(PlannerConfig().memoryless())
+        self.samples, self.sigma_xy, self.sigma_yaw = samples, sigma_xy, math.radians(sigma_yaw_deg)
+        self.temperature = temperature
+        self.rng = np.random.default_rng(seed)
+        self.planning_time_s = float("nan")
+
+    def reset(self) -> None:
+        self.planner.reset(self.env)
+
+    def act(self, obs=None, deterministic: bool = True) -> int:
+        del obs, deterministic
+        start = time.perf_counter()
+        sim = self.env.unwrapped.sim
+        robot = sim.robot[0]
+        true_pose = robot[[K.R_X, K.R_Y, K.R_YAW]].copy()
+        mean = np.zeros(6)
+        try:
+            for k in range(self.samples):
+                if k > 0:
+                    robot[K.R_X] = true_pose[0] + self.rng.normal(0.0, self.sigma_xy)
+                    robot[K.R_Y] = true_pose[1] + self.rng.normal(0.0, self.sigma_xy)
+                    robot[K.R_YAW] = true_pose[2] + self.rng.normal(0.0, self.sigma_yaw)
+                self.planner.act(self.env)
+                mean += soft_targets(self.planner.last_action_costs[None], self.temperature)[0]
+        finally:
+            robot[K.R_X], robot[K.R_Y], robot[K.R_YAW] = true_pose
+        self.planning_time_s = time.perf_counter() - start
+        return int(mean.argmax())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--episodes", type=int, default=200, help="first N instances of the sim test split")
+    parser.add_argument("--samples", type=int, default=8, help="poses priced per decision (1 = no blur)")
+    parser.add_argument("--sigma-xy", type=float, default=0.05, help="position jitter, metres (std)")
+    parser.add_argument("--sigma-yaw", type=float, default=3.0, help="heading jitter, degrees (std)")
+    parser.add_argument("--temperature", type=float, default=0.15, help="soft-target temperature (cost units)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the jitter")
+    args = parser.parse_args()
+
+    def factory(env):
+        return SmoothedPlannerAgent(env, args.samples, args.sigma_xy, args.sigma_yaw, args.temperature, args.seed)
+
+    start = time.perf_counter()
+    traces = evaluate(factory, "sim", "test", episodes=args.episodes, algo="smoothed-planner",
+                      env_kwargs={"width": 32, "height": 32}, progress=False)
+    outcomes: dict[str, int] = {}
+    for trace in traces:
+        outcome = "success" if trace.success else (trace.collision_kind or "") if trace.collision else "timeout"
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+    print(json.dumps({"episodes": len(traces), "samples": args.samples, "sigma_xy": args.sigma_xy,
+                      "sigma_yaw_deg": args.sigma_yaw, "temperature": args.temperature,
+                      "success_rate": float(np.mean([t.success for t in traces])), "outcomes": outcomes,
+                      "wall_s": round(time.perf_counter() - start, 1)}))
+
+
+if __name__ == "__main__":
+    main()
