@@ -95,12 +95,18 @@ def main() -> None:
     traces = evaluate(factory, "sim", "test", episodes=args.episodes, algo="smoothed-planner",
                       env_kwargs={"width": 32, "height": 32}, progress=False)
     outcomes: dict[str, int] = {}
+    failed, standing = [], 0
     for trace in traces:
         outcome = "success" if trace.success else (trace.collision_kind or "") if trace.collision else "timeout"
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
+        if not trace.success:
+            failed.append(trace.scenario_id)
+        if outcome == "timeout":  # stood still for its last 100 decisions: a trap or a deadlock, not a slow drive
+            standing += bool(len(trace.speed) >= 100 and np.all(np.abs(trace.speed[-100:]) < 0.05))
     print(json.dumps({"episodes": len(traces), "samples": args.samples, "sigma_xy": args.sigma_xy,
                       "sigma_yaw_deg": args.sigma_yaw, "temperature": args.temperature,
                       "success_rate": float(np.mean([t.success for t in traces])), "outcomes": outcomes,
+                      "timeouts_standing": standing, "failed": failed,
                       "wall_s": round(time.perf_counter() - start, 1)}))
 
 
