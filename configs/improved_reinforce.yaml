@@ -87,13 +87,6 @@ imitation_temperature: 0.0
 # by its hysteresis, drifts aside for many decisions in a row; the choice breaks such ties its way. 0 = soft
 # targets only.
 imitation_choice_weight: 0.0
-# With soft targets, the share of each imitation target given to the planner's next segment: the softmax of its
-# costs of every second action after the first action it chose (``(1 − w)·target + w·softmax(next costs)``).
-# Where "straight now, swerve in a moment" and "swerve now" nearly tie, the first-action target splits and a
-# reactive learner puts the swerve off; the planner's plan after straight already is the swerve. 0 = first
-# actions only. Not combinable with ``imitation_hindsight_steps`` (which rebuilds targets from first-action
-# costs).
-imitation_plan_weight: 0.0
 # Weight of an unlikelihood term ``−log(1 − π(fatal))`` beside every imitation cross-entropy, where the fatal
 # actions of a state are those the planner costs more than ``imitation_fatal_margin`` above its cheapest (a
 # predicted collision or trap): the cross-entropy alone leaves real mass on a fatal action wherever it is near-

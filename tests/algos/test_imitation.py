@@ -231,27 +231,6 @@ def test_labeller_prices_actions_as_the_planner_it_is_configured_to_be(options, 
     assert differs > 10  # the setting changes the prices, it is not ignored
 
 
-def test_plan_weight_mixes_in_the_planners_next_segment():
-    envs = make_vector_env("VisNav-Curve-v0", 3, FAST_ENV)
-    envs.reset(seed=3)
-    plain, planned = ExpertLabeller(envs, temperature=0.15), ExpertLabeller(envs, 0.15, plan_weight=0.4)
-    differs = 0
-    for _ in range(25):
-        labels, first_targets = plain()
-        planned_labels, targets = planned()
-        np.testing.assert_array_equal(planned_labels, labels)  # same planner, same states
-        expected = 0.6 * first_targets + 0.4 * soft_targets(planned.expert.next_action_costs(), 0.15)
-        np.testing.assert_allclose(targets, expected, atol=1e-6)
-        np.testing.assert_allclose(targets.sum(axis=1), 1.0, atol=1e-5)
-        differs += not np.allclose(targets, first_targets, atol=0.05)
-        envs.step(labels)
-    assert differs > 5
-    with pytest.raises(ConfigError, match="imitation_plan_weight"):
-        train("improved-reinforce", "/nonexistent/never", imitation_plan_weight=1.5)
-    with pytest.raises(ConfigError, match="imitation_plan_weight: cannot be combined"):
-        train("improved-reinforce", "/nonexistent/never", imitation_plan_weight=0.3, imitation_hindsight_steps=5)
-
-
 def test_planner_overrides_are_checked_by_name_and_type():
     with pytest.raises(ConfigError, match="'imitation_planner.soft_dynamik'"):
         train("improved-reinforce", "/nonexistent/never", imitation_planner={"soft_dynamik": 1.6})

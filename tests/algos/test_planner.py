@@ -21,7 +21,6 @@ from visnav.algos.planner import (
     candidate_sequences,
     expert_action,
     is_deadlocked,
-    next_action_costs_of,
     run_planner,
 )
 from visnav.algos.planning.maps import build_planning_map, descend, sample_grid
@@ -216,36 +215,6 @@ def test_continuation_temperature_changes_the_labels_not_the_driving():
     venv.close()
     with pytest.raises(ValueError, match="continuation_temperature"):
         LocalPlannerConfig(continuation_temperature=-0.1)
-
-
-def test_next_action_costs_are_the_chosen_first_actions_follow_ups():
-    first = np.array([0, 0, 0, 0, 1, 1])
-    second = np.array([2, 2, 5, 6, 0, 2])  # code 6: a pursuit segment, not a discrete action
-    total = np.array([0.3, 0.2, 4.0, 0.1, 0.0, 9.0])
-    costs = next_action_costs_of(second, first, total, chosen=0)
-    np.testing.assert_array_equal(costs, [np.inf, np.inf, 0.2, np.inf, np.inf, 4.0])
-    np.testing.assert_array_equal(next_action_costs_of(second, first, total, chosen=1),
-                                  [0.0, np.inf, 9.0, np.inf, np.inf, np.inf])
-
-
-def test_planner_reports_its_next_segments_costs():
-    venv = gym.make_vec("VisNav-Curve-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32, height=32)
-    venv.reset(seed=4)
-    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
-    planner = ClassicalPlanner()
-    planner.reset(sim, 0)
-    exact = 0
-    for _ in range(40):
-        action = planner.act(sim, 0)
-        ahead = planner.last_next_action_costs
-        assert np.isfinite(ahead).sum() >= 5  # every discrete second action follows the chosen first one
-        # the chosen first action's cost is its cheapest candidate's; one with a discrete second action
-        # costs at least that, and exactly that unless the winner goes on with pursuit
-        assert ahead.min() >= planner.last_action_costs[action] - 1e-9
-        exact += np.isclose(ahead.min(), planner.last_action_costs[action])
-        venv.step(np.array([action]))
-    assert exact > 10
-    venv.close()
 
 
 def test_expert_action_convenience_is_deterministic():

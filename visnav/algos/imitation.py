@@ -71,10 +71,6 @@ class ExpertLabeller:
         planner: overrides of the labelling planner's local-search settings (field name → value of
             :class:`~visnav.algos.planner.LocalPlannerConfig`, e.g. ``{"soft_dynamic": 1.6}``), applied
             before ``memoryless`` and ``first_hold``; ``None`` = the planner as it drives.
-        plan_weight: with soft targets, the share of the target given to the planner's intention one segment
-            ahead: ``softmax`` of its costs of every second action after the action it chose
-            (:attr:`~visnav.algos.planner.ClassicalPlanner.last_next_action_costs`), so a state where the planner
-            goes straight now and means to swerve next already puts mass on the swerve; 0 = first actions only.
 
     Raises:
         ConfigError: the env is not visnav's native vector env, the temperature is negative, the
@@ -83,8 +79,7 @@ class ExpertLabeller:
     """
 
     def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False, first_hold: int = 2,
-                 choice_weight: float = 0.0, planner: Mapping[str, Any] | None = None,
-                 plan_weight: float = 0.0) -> None:
+                 choice_weight: float = 0.0, planner: Mapping[str, Any] | None = None) -> None:
         from visnav.algos.planner import BatchExpert
 
         sim = getattr(getattr(envs, "unwrapped", envs), "sim", None)
@@ -94,11 +89,8 @@ class ExpertLabeller:
             raise ConfigError("imitation_temperature: must not be negative")
         if not 0.0 <= choice_weight <= 1.0:
             raise ConfigError(f"imitation_choice_weight: {choice_weight} is outside [0, 1]")
-        if not 0.0 <= plan_weight <= 1.0:
-            raise ConfigError(f"imitation_plan_weight: {plan_weight} is outside [0, 1]")
         self.sim = sim
         self.choice_weight = choice_weight
-        self.plan_weight = plan_weight
         self.expert = BatchExpert(labelling_planner(planner, memoryless, first_hold))
         self.temperature = temperature
         self.costs: np.ndarray | None = None  # (N, 6) planner costs of the last call
@@ -108,15 +100,7 @@ class ExpertLabeller:
         The planner's (N, 6) per-action costs of the same decision are kept in :attr:`costs`."""
         actions = self.expert.actions(self.sim)
         self.costs = self.expert.action_costs()
-        targets = self.targets(self.costs, actions)
-        if self.plan_weight > 0 and self.temperature > 0:
-            ahead = self.expert.next_action_costs()
-            known = np.isfinite(ahead).any(axis=1)
-            if known.any():
-                mixed = (1.0 - self.plan_weight) * targets[known] + self.plan_weight * soft_targets(
-                    ahead[known], self.temperature)
-                targets[known] = mixed.astype(np.float32)
-        return actions, targets
+        return actions, self.targets(self.costs, actions)
 
     def targets(self, costs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """(N, 6) float32 imitation targets of (N, 6) per-action ``costs`` whose planner chose ``actions``."""

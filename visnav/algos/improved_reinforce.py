@@ -105,13 +105,6 @@ class Config(CommonConfig):
     slight turn), the soft target splits evenly and the learner's arg-max keeps driving straight while the planner,
     held by its hysteresis, drifts aside for many decisions in a row; the choice breaks such ties its way. 0 = soft
     targets only."""
-    imitation_plan_weight: float = 0.0
-    """With soft targets, the share of each imitation target given to the planner's next segment: the softmax of its
-    costs of every second action after the first action it chose (``(1 − w)·target + w·softmax(next costs)``).
-    Where "straight now, swerve in a moment" and "swerve now" nearly tie, the first-action target splits and a
-    reactive learner puts the swerve off; the planner's plan after straight already is the swerve. 0 = first
-    actions only. Not combinable with ``imitation_hindsight_steps`` (which rebuilds targets from first-action
-    costs)."""
     imitation_fatal_coef: float = 0.0
     """Weight of an unlikelihood term ``−log(1 − π(fatal))`` beside every imitation cross-entropy, where the fatal
     actions of a state are those the planner costs more than ``imitation_fatal_margin`` above its cheapest (a
@@ -209,11 +202,6 @@ class Config(CommonConfig):
             raise ConfigError("imitation_sharp_weight: must not be negative (0 = off)")
         if not 0.0 <= self.imitation_choice_weight <= 1.0:
             raise ConfigError(f"imitation_choice_weight: {self.imitation_choice_weight} is outside [0, 1]")
-        if not 0.0 <= self.imitation_plan_weight <= 1.0:
-            raise ConfigError(f"imitation_plan_weight: {self.imitation_plan_weight} is outside [0, 1]")
-        if self.imitation_plan_weight > 0 and self.imitation_hindsight_steps > 0:
-            raise ConfigError("imitation_plan_weight: cannot be combined with imitation_hindsight_steps (which "
-                              "rebuilds the replayed targets from first-action costs)")
         if self.imitation_first_hold < 1:
             raise ConfigError("imitation_first_hold: must be at least 1")
         if not self.imitation_rollout_temperature >= 0:
@@ -288,8 +276,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     labeller = None
     if cfg.imitation_steps > step:
         labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless,
-                                  cfg.imitation_first_hold, cfg.imitation_choice_weight, cfg.imitation_planner,
-                                  cfg.imitation_plan_weight)
+                                  cfg.imitation_first_hold, cfg.imitation_choice_weight, cfg.imitation_planner)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     hindsight = None

@@ -280,9 +280,6 @@ class ClassicalPlanner:
             candidate's (the chosen action's is exact; the others are lower bounds where the trap check did
             not reach them), or their soft minimum (``continuation_temperature``). Their softmax gives
             imitation targets that rank every action, not just the best.
-        last_next_action_costs: (6,) the cost of each second action after the chosen first one at the last
-            decision (the cheapest candidate that starts with the chosen action and goes on with that one;
-            inf for an action no such candidate drives next): the planner's intention one segment ahead.
     """
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
@@ -292,7 +289,6 @@ class ClassicalPlanner:
         self.map_time = 0.0
         self.last_costs = np.zeros(0)
         self.last_action_costs = np.full(N_ACTIONS, np.inf)
-        self.last_next_action_costs = np.full(N_ACTIONS, np.inf)
         self._sim: BatchSimulator | None = None
         self._index = 0
         self._horizon_s = self.config.local.horizon_s
@@ -426,7 +422,6 @@ class ClassicalPlanner:
             self._end[:n_cand])
         self.last_costs = total
         self.last_action_costs[:] = action_costs_of(first, total, cfg.continuation_temperature)
-        self.last_next_action_costs[:] = next_action_costs_of(sequences[:, 1], first, total, int(first[best]))
         self._plan = (sequences[best].copy(), segments[best].copy())
         if first[best] != sequences[best, 0] or not cfg.warm_start:
             self._plan = None  # a pursuit segment is re-planned from scratch
@@ -563,22 +558,6 @@ def action_costs_of(first: np.ndarray, total: np.ndarray, temperature: float = 0
     return costs
 
 
-def next_action_costs_of(second: np.ndarray, first: np.ndarray, total: np.ndarray, chosen: int) -> np.ndarray:
-    """(6,) the cheapest cost of each discrete second action among the candidates whose first action is
-    ``chosen`` (inf where none drives it; pursuit segments are not discrete actions and are left out).
-
-    Args:
-        second: (C,) every candidate's second segment code (0–5 a discrete action, higher a pursuit mode).
-        first: (C,) every candidate's first action.
-        total: (C,) its cost.
-        chosen: the first action the costs are conditioned on.
-    """
-    costs = np.full(N_ACTIONS, np.inf)
-    rows = (first == chosen) & (second < N_ACTIONS)
-    np.minimum.at(costs, second[rows], total[rows])
-    return costs
-
-
 def _shift_plan(plan: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
     """The plan one decision step later: its first segment one step shorter, the horizon's last
     segment one step longer (``None`` when nothing of it is left to follow)."""
@@ -652,10 +631,6 @@ class BatchExpert:
     def action_costs(self) -> np.ndarray:
         """(N, 6) every instance's :attr:`ClassicalPlanner.last_action_costs` of its last decision."""
         return np.stack([p.last_action_costs for p in self._planners])
-
-    def next_action_costs(self) -> np.ndarray:
-        """(N, 6) every instance's :attr:`ClassicalPlanner.last_next_action_costs` of its last decision."""
-        return np.stack([p.last_next_action_costs for p in self._planners])
 
     @property
     def planners(self) -> list[ClassicalPlanner]:
