@@ -28,7 +28,9 @@ import time
 import numpy as np
 
 from visnav.algos.imitation import soft_targets
-from visnav.algos.planner import ClassicalPlanner, PlannerConfig
+from visnav.algos.planner import ClassicalPlanner, LocalPlannerConfig, PlannerConfig
+from visnav.commands import parse_assignments
+from visnav.config import from_dict
 from visnav.eval.runner import evaluate
 from visnav.sim import kernels as K
 
@@ -43,12 +45,13 @@ class SmoothedPlannerAgent:
         sigma_yaw_deg: standard deviation of the heading jitter, degrees.
         temperature: soft-target temperature (cost units; the recipe's 0.15).
         seed: seed of the jitter.
+        local: the planner's local-search settings (default: as it drives).
     """
 
     def __init__(self, env, samples: int, sigma_xy: float, sigma_yaw_deg: float, temperature: float,
-                 seed: int) -> None:
+                 seed: int, local: LocalPlannerConfig | None = None) -> None:
         self.env = env
-        self.planner = ClassicalPlanner(PlannerConfig().memoryless())
+        self.planner = ClassicalPlanner(PlannerConfig(local=local or LocalPlannerConfig()).memoryless())
         self.samples, self.sigma_xy, self.sigma_yaw = samples, sigma_xy, math.radians(sigma_yaw_deg)
         self.temperature = temperature
         self.rng = np.random.default_rng(seed)
@@ -86,10 +89,14 @@ def main() -> None:
     parser.add_argument("--sigma-yaw", type=float, default=3.0, help="heading jitter, degrees (std)")
     parser.add_argument("--temperature", type=float, default=0.15, help="soft-target temperature (cost units)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the jitter")
+    parser.add_argument("--planner-set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a LocalPlannerConfig setting of the teacher (repeatable), e.g. trap_cost=1000")
     args = parser.parse_args()
+    local = from_dict(LocalPlannerConfig, parse_assignments(args.planner_set, "--planner-set"), "--planner-set")
 
     def factory(env):
-        return SmoothedPlannerAgent(env, args.samples, args.sigma_xy, args.sigma_yaw, args.temperature, args.seed)
+        return SmoothedPlannerAgent(env, args.samples, args.sigma_xy, args.sigma_yaw, args.temperature, args.seed,
+                                    local)
 
     start = time.perf_counter()
     traces = evaluate(factory, "sim", "test", episodes=args.episodes, algo="smoothed-planner",
@@ -105,7 +112,8 @@ def main() -> None:
             standing += bool(len(trace.speed) >= 100 and np.all(np.abs(trace.speed[-100:]) < 0.05))
     print(json.dumps({"episodes": len(traces), "samples": args.samples, "sigma_xy": args.sigma_xy,
                       "sigma_yaw_deg": args.sigma_yaw, "temperature": args.temperature,
-                      "success_rate": float(np.mean([t.success for t in traces])), "outcomes": outcomes,
+                      "planner": args.planner_set, "success_rate": float(np.mean([t.success for t in traces])),
+                      "outcomes": outcomes,
                       "timeouts_standing": standing, "failed": failed,
                       "wall_s": round(time.perf_counter() - start, 1)}))
 
