@@ -31,6 +31,7 @@ from visnav.algos.imitation import soft_targets
 from visnav.algos.planner import ClassicalPlanner, LocalPlannerConfig, PlannerConfig
 from visnav.commands import parse_assignments
 from visnav.config import from_dict
+from visnav.envs.stuck import STOPPED_SPEED
 from visnav.eval.runner import evaluate
 from visnav.sim import kernels as K
 
@@ -104,12 +105,13 @@ def main() -> None:
     outcomes: dict[str, int] = {}
     failed, standing = [], 0
     for trace in traces:
-        outcome = "success" if trace.success else (trace.collision_kind or "") if trace.collision else "timeout"
+        end = trace.extra["end"]  # the runner's label: goal, collision, battery or timeout
+        outcome = "success" if end == "goal" else (trace.collision_kind or end) if end == "collision" else end
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
         if not trace.success:
             failed.append(trace.scenario_id)
         if outcome == "timeout":  # stood still for its last 100 decisions: a trap or a deadlock, not a slow drive
-            standing += bool(len(trace.speed) >= 100 and np.all(np.abs(trace.speed[-100:]) < 0.05))
+            standing += bool(len(trace.speed) >= 100 and np.all(np.abs(trace.speed[-100:]) < STOPPED_SPEED))
     print(json.dumps({"episodes": len(traces), "samples": args.samples, "sigma_xy": args.sigma_xy,
                       "sigma_yaw_deg": args.sigma_yaw, "temperature": args.temperature,
                       "planner": args.planner_set, "success_rate": float(np.mean([t.success for t in traces])),
