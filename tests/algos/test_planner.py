@@ -287,3 +287,42 @@ def test_train_cli_runs_the_planner(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["episodes"] == 3 and summary["success_rate"] == 1.0
     assert (out / "episodes.csv").read_text().count("\n") == 4
+
+
+def test_agent_fov_keeps_only_the_agents_the_camera_could_see():
+    """With ``agent_fov_deg`` the planner ignores moving agents wholly outside that angle of its heading."""
+    venv = gym.make_vec("VisNav-Straight-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32,
+                        height=32, n_dynamic=3)
+    venv.reset(seed=2)
+    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
+    wb = sim.worlds
+    n = int(wb.obs_n[0])
+    moving = np.flatnonzero((wb.dynamics[0, :n, W.DYN_MODE] != W.MODE_STATIC) & (wb.obstacles[0, :n, W.OBS_ACTIVE] != 0)
+                            & (wb.obstacles[0, :n, W.OBS_COLLIDES] != 0))
+    assert len(moving) >= 3
+    x, y, yaw = sim.robot[0, K.R_X], sim.robot[0, K.R_Y], sim.robot[0, K.R_YAW]
+    radius = np.hypot(wb.obstacles[0, moving, W.OBS_HL], wb.obstacles[0, moving, W.OBS_HW])
+    distance = 4.0
+    # bearings of each agent's centre: ahead; just inside the 45° edge by its angular half-extent; beyond it
+    edge = np.degrees(np.arcsin(radius[1] / distance))
+    bearings = np.radians([0.0, 45.0 + edge - 1.0, 45.0 + np.degrees(np.arcsin(radius[2] / distance)) + 1.0])
+    for agent, bearing in zip(moving[:3], bearings, strict=True):
+        wb.obstacles[0, agent, W.OBS_X] = x + distance * np.cos(yaw + bearing)
+        wb.obstacles[0, agent, W.OBS_Y] = y + distance * np.sin(yaw + bearing)
+    for agent in moving[3:]:  # others far away
+        wb.obstacles[0, agent, W.OBS_X] = x + 500.0
+
+    def seen(fov: float) -> set[tuple[float, float]]:
+        planner = ClassicalPlanner(PlannerConfig(local=LocalPlannerConfig(agent_fov_deg=fov)))
+        planner.reset(sim, 0)
+        agents, _ = planner._nearby_agents(x, y)
+        return {(round(a[W.OBS_X], 6), round(a[W.OBS_Y], 6)) for a in agents}
+
+    position = {int(a): (round(wb.obstacles[0, a, W.OBS_X], 6), round(wb.obstacles[0, a, W.OBS_Y], 6))
+                for a in moving[:3]}
+    assert seen(360.0) == set(position.values())
+    assert seen(90.0) == {position[int(moving[0])], position[int(moving[1])]}
+    assert seen(30.0) == {position[int(moving[0])]}
+    venv.close()
+    with pytest.raises(ValueError, match="agent_fov_deg"):
+        LocalPlannerConfig(agent_fov_deg=0.0)

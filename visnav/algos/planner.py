@@ -91,6 +91,11 @@ class LocalPlannerConfig:
             the continuations (a soft Bellman backup). It prices a first action that only an exact
             follow-up rescues above one that many follow-ups keep safe, which is what an imitation label
             for a learner that does not plan ahead should say. The planner's own decisions do not change.
+        agent_fov_deg: moving agents are considered only while some part of them lies within this
+            horizontal angle centred on the robot's heading (≥ 360 = all of them, the privileged planner).
+            The forward camera's 90° is what a reactive camera policy sees: with it the planner's
+            decisions depend only on agents the learner could see, for labels a camera policy can fit.
+            Occlusion is not modelled.
     """
 
     horizon_s: float = 2.67
@@ -120,10 +125,13 @@ class LocalPlannerConfig:
     steer_cost: float = 0.02
     warm_start: bool = True
     continuation_temperature: float = 0.0
+    agent_fov_deg: float = 360.0
 
     def __post_init__(self) -> None:
         if not self.continuation_temperature >= 0.0:
             raise ValueError(f"continuation_temperature must be >= 0, got {self.continuation_temperature}")
+        if not self.agent_fov_deg > 0.0:
+            raise ValueError(f"agent_fov_deg must be > 0, got {self.agent_fov_deg}")
 
     def cost_vector(self) -> np.ndarray:
         """The parameter vector of :func:`~visnav.algos.planning.rollout.evaluate_sequences`."""
@@ -507,6 +515,16 @@ class ClassicalPlanner:
         near = np.hypot(obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y) < np.minimum(reach, self.config.local.agent_reach)
         keep = (dyn[:, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] != 0) & (obs[:, W.OBS_COLLIDES] != 0)
         keep &= near
+        fov = self.config.local.agent_fov_deg
+        if fov < 360.0:
+            dx, dy = obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y
+            dist = np.hypot(dx, dy)
+            yaw = self._sim.robot[self._index, K.R_YAW]
+            bearing = np.abs((np.arctan2(dy, dx) - yaw + np.pi) % (2.0 * np.pi) - np.pi)
+            # the agent's angular half-extent, from its bounding radius (inside it: always seen)
+            radius = np.hypot(obs[:, W.OBS_HL], obs[:, W.OBS_HW])
+            half_extent = np.arcsin(np.clip(radius / np.maximum(dist, 1e-9), 0.0, 1.0))
+            keep &= bearing - half_extent <= np.radians(0.5 * fov)
         return np.ascontiguousarray(obs[keep]), np.ascontiguousarray(dyn[keep])
 
     # -- introspection -----------------------------------------------------------------------
