@@ -96,6 +96,9 @@ class LocalPlannerConfig:
             The forward camera's 90° is what a reactive camera policy sees: with it the planner's
             decisions depend only on agents the learner could see, for labels a camera policy can fit.
             Occlusion is not modelled.
+        agent_motion: predict the moving agents along their tracks at their speeds (the privileged
+            planner). False: they are predicted to stand where they are (speed 0), which is all one
+            camera frame shows of them; a diagnostic of what a single-frame policy can know.
     """
 
     horizon_s: float = 2.67
@@ -126,6 +129,7 @@ class LocalPlannerConfig:
     warm_start: bool = True
     continuation_temperature: float = 0.0
     agent_fov_deg: float = 360.0
+    agent_motion: bool = True
 
     def __post_init__(self) -> None:
         if not self.continuation_temperature >= 0.0:
@@ -525,7 +529,10 @@ class ClassicalPlanner:
             radius = np.hypot(obs[:, W.OBS_HL], obs[:, W.OBS_HW])
             half_extent = np.arcsin(np.clip(radius / np.maximum(dist, 1e-9), 0.0, 1.0))
             keep &= bearing - half_extent <= np.radians(0.5 * fov)
-        return np.ascontiguousarray(obs[keep]), np.ascontiguousarray(dyn[keep])
+        dyn = np.ascontiguousarray(dyn[keep])
+        if not self.config.local.agent_motion:
+            dyn[:, W.DYN_SPEED] = 0.0
+        return np.ascontiguousarray(obs[keep]), dyn
 
     # -- introspection -----------------------------------------------------------------------
     @property

@@ -16,9 +16,10 @@ from visnav.sim.robot import RobotConfig
 from visnav.sim.scenarios import LAYOUT_KINDS
 
 OBSERVATION_KEYS = ("rgb", "depth", "state")
-#: keys an observation may also hold when asked for (see :mod:`visnav.envs.route`, :mod:`visnav.envs.past_depth`
-#: and :mod:`visnav.envs.depth_scan`; ``objects`` is privileged ground truth, :mod:`visnav.envs.objects`)
-OPTIONAL_OBSERVATION_KEYS = ("route", "past_depth", "objects", "scan")
+#: keys an observation may also hold when asked for (see :mod:`visnav.envs.route`, :mod:`visnav.envs.past_depth`,
+#: :mod:`visnav.envs.depth_scan` and :mod:`visnav.envs.flow_features`; ``objects`` is privileged ground truth,
+#: :mod:`visnav.envs.objects`)
+OPTIONAL_OBSERVATION_KEYS = ("route", "past_depth", "objects", "scan", "flow")
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,7 @@ class EnvConfig:
         reward: reward terms.
         action: action part (``discrete | continuous | interpolation``).
         observation_keys: which of ``rgb, depth, state`` (and the optional ``route``, ``past_depth``,
-            ``objects``, ``scan``) the observation holds.
+            ``objects``, ``scan``, ``flow``) the observation holds.
         past_depth_lag: decisions between ``past_depth`` and ``depth`` (only with that key).
         stuck_timeout_s: end an episode (a time-out, ``info["stuck"]``) once the robot has stood still
             this many seconds (:mod:`visnav.envs.stuck`); ``None`` = only the time limit.

@@ -11,6 +11,7 @@ from gymnasium import spaces
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.depth_scan import SCAN_KEY, DepthScan
+from visnav.envs.flow_features import FLOW_KEY, FlowFeatures, flow_config_for
 from visnav.envs.objects import OBJECTS_DIM, nearest_objects
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import ROUTE_DIM, route_points
@@ -40,6 +41,9 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
         PAST_DEPTH_KEY: spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
         SCAN_KEY: spaces.Box(0.0, 1.0, shape=(w,), dtype=np.float32),
     }
+    if FLOW_KEY in cfg.observation_keys:
+        parts[FLOW_KEY] = spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(flow_config_for(cfg).feature_dim,),
+                                     dtype=np.float32)
     return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
 
 
@@ -131,6 +135,7 @@ class VisNavEnv(gym.Env):
         self._keys = self.cfg.observation_keys
         self._past_depth = PastDepth.for_config(self.cfg, 1)
         self._scan = DepthScan.for_config(self.cfg)
+        self._flow = FlowFeatures.for_config(self.cfg, 1)
         self._stuck = StuckMonitor.for_config(self.cfg, 1)
         self.instance: Instance | None = None
         self._trail: list[tuple[float, float]] = []
@@ -182,6 +187,10 @@ class VisNavEnv(gym.Env):
             obs[PAST_DEPTH_KEY] = past[0]
         if self._scan is not None:
             obs[SCAN_KEY] = self._scan(depth[None])[0]
+        if self._flow is not None:
+            batch = rgb[None]
+            flow = self._flow.start(np.zeros(1, dtype=np.int64), batch) if start else self._flow.push(batch)
+            obs[FLOW_KEY] = flow[0]
         return {k: obs[k] for k in self._keys}
 
     def scenario_info(self) -> dict[str, Any]:

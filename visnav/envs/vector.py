@@ -20,6 +20,7 @@ from gymnasium.vector.utils import batch_space
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
 from visnav.envs.depth_scan import SCAN_KEY, DepthScan
+from visnav.envs.flow_features import FLOW_KEY, FlowFeatures
 from visnav.envs.nav_env import make_source, observation_space, step_info
 from visnav.envs.objects import nearest_objects
 from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
@@ -74,6 +75,7 @@ class VisNavVectorEnv(VectorEnv):
         self._keys = self.cfg.observation_keys
         self._past_depth = PastDepth.for_config(self.cfg, num_envs)
         self._scan = DepthScan.for_config(self.cfg)
+        self._flow = FlowFeatures.for_config(self.cfg, num_envs)
         self._stuck = StuckMonitor.for_config(self.cfg, num_envs)
         self.instances: list = [None] * num_envs
         self.episode_returns = np.zeros(num_envs)
@@ -181,6 +183,8 @@ class VisNavVectorEnv(VectorEnv):
             obs[PAST_DEPTH_KEY] = self._past_depth.start(sel, depth) if start else self._past_depth.push(depth)
         if self._scan is not None:
             obs[SCAN_KEY] = self._scan(depth)
+        if self._flow is not None:
+            obs[FLOW_KEY] = self._flow.start(sel, rgb) if start else self._flow.push(rgb)
         return {k: obs[k] for k in self._keys}
 
     def render(self) -> np.ndarray | None:

@@ -82,6 +82,9 @@ class PerceptionPipeline:
             else:
                 entries[key] = space
         if self.flow is not None:
+            if FLOW_KEY in raw.spaces:
+                raise ValueError(f"the env already has a {FLOW_KEY!r} key (observation_keys); "
+                                 "drop it or the pipeline's flow")
             clip = self.flow.config.clip
             entries[FLOW_KEY] = spaces.Box(-clip, clip, shape=(self.flow.feature_dim,), dtype=np.float32)
         if self.history > 0:
