@@ -326,3 +326,23 @@ def test_agent_fov_keeps_only_the_agents_the_camera_could_see():
     venv.close()
     with pytest.raises(ValueError, match="agent_fov_deg"):
         LocalPlannerConfig(agent_fov_deg=0.0)
+
+
+def test_agents_predicted_standing_without_agent_motion():
+    """``agent_motion=False`` hands the rollout the agents with speed 0 and leaves the simulator's agents alone."""
+    venv = gym.make_vec("VisNav-Straight-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32,
+                        height=32, n_dynamic=3)
+    venv.reset(seed=2)
+    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
+    x, y = sim.robot[0, K.R_X], sim.robot[0, K.R_Y]
+    moving, standing = ClassicalPlanner(), ClassicalPlanner(PlannerConfig(local=LocalPlannerConfig(agent_motion=False)))
+    moving.reset(sim, 0)
+    standing.reset(sim, 0)
+    agents, dyn = moving._nearby_agents(x, y)
+    same_agents, still = standing._nearby_agents(x, y)
+    assert len(agents) >= 1 and np.any(dyn[:, W.DYN_SPEED] > 0.0)
+    np.testing.assert_array_equal(agents, same_agents)
+    np.testing.assert_array_equal(still[:, W.DYN_SPEED], 0.0)
+    np.testing.assert_array_equal(np.delete(still, W.DYN_SPEED, axis=1), np.delete(dyn, W.DYN_SPEED, axis=1))
+    assert np.any(sim.worlds.dynamics[0, : sim.worlds.obs_n[0], W.DYN_SPEED] > 0.0)
+    venv.close()
