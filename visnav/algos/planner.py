@@ -516,13 +516,13 @@ class ClassicalPlanner:
         dyn = wb.dynamics[i, :n]
         # an agent matters when it can come within reach during the horizon
         reach = self._horizon_s * (self._sim.robot_cfg.v_ref + np.abs(dyn[:, W.DYN_SPEED])) + obs[:, W.OBS_HL] + 1.5
-        near = np.hypot(obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y) < np.minimum(reach, self.config.local.agent_reach)
+        dx, dy = obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y
+        dist = np.hypot(dx, dy)
+        near = dist < np.minimum(reach, self.config.local.agent_reach)
         keep = (dyn[:, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] != 0) & (obs[:, W.OBS_COLLIDES] != 0)
         keep &= near
         fov = self.config.local.agent_fov_deg
         if fov < 360.0:
-            dx, dy = obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y
-            dist = np.hypot(dx, dy)
             yaw = self._sim.robot[self._index, K.R_YAW]
             bearing = np.abs((np.arctan2(dy, dx) - yaw + np.pi) % (2.0 * np.pi) - np.pi)
             # the agent's angular half-extent, from its bounding radius (inside it: always seen)

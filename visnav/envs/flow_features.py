@@ -4,7 +4,7 @@ SPEC §4 has the perception front-end turn the 15 fps stream into obstacle-motio
 OpenCV's DIS optical flow (:class:`visnav.perception.flow.FlowFeatureExtractor`: per cell of a 3×3
 image grid the mean flow, its divergence and the inverse time-to-contact). One frame shows where
 things are, not where they go; the classical planner knows the agents' velocities, and a planner that
-takes every agent as standing drives 88.5 % of the sim test split instead of 94 % (docs/training.md,
+takes every agent as standing drives 88.0 % of the sim test split instead of 96.0 % (docs/training.md,
 session 15). These features hand a policy the motion between consecutive frames as a short vector,
 which it can use without learning to difference two images first (the ``past_depth`` frame, which
 learned slower).

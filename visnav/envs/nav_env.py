@@ -40,10 +40,8 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
         "objects": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(OBJECTS_DIM,), dtype=np.float32),
         PAST_DEPTH_KEY: spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
         SCAN_KEY: spaces.Box(0.0, 1.0, shape=(w,), dtype=np.float32),
+        FLOW_KEY: spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(flow_config_for(cfg).feature_dim,), dtype=np.float32),
     }
-    if FLOW_KEY in cfg.observation_keys:
-        parts[FLOW_KEY] = spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(flow_config_for(cfg).feature_dim,),
-                                     dtype=np.float32)
     return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
 
 
