@@ -35,6 +35,8 @@ from visnav.envs.stuck import STOPPED_SPEED
 from visnav.eval.runner import evaluate
 from visnav.sim import kernels as K
 
+AGGREGATES = ("soft", "cost", "logcost")
+
 
 class SmoothedPlannerAgent:
     """Drives the arg-max of the planner's soft targets averaged over jittered robot poses.
@@ -47,10 +49,17 @@ class SmoothedPlannerAgent:
         temperature: soft-target temperature (cost units; the recipe's 0.15).
         seed: seed of the jitter.
         local: the planner's local-search settings (default: as it drives).
+        aggregate: what is averaged over the poses: ``soft`` (the soft targets, what a policy fitted with
+            cross-entropy learns; drive their arg-max), ``cost`` (each action's excess cost over the
+            pose's cheapest; drive the arg-min: the decision that minimises the expected cost under the
+            blur) or ``logcost`` (``log1p(excess / T)``, the same with collisions damped).
     """
 
     def __init__(self, env, samples: int, sigma_xy: float, sigma_yaw_deg: float, temperature: float,
-                 seed: int, local: LocalPlannerConfig | None = None) -> None:
+                 seed: int, local: LocalPlannerConfig | None = None, aggregate: str = "soft") -> None:
+        if aggregate not in AGGREGATES:
+            raise ValueError(f"aggregate must be one of {AGGREGATES}, got {aggregate!r}")
+        self.aggregate = aggregate
         self.env = env
         self.planner = ClassicalPlanner(PlannerConfig(local=local or LocalPlannerConfig()).memoryless())
         self.samples, self.sigma_xy, self.sigma_yaw = samples, sigma_xy, math.radians(sigma_yaw_deg)
@@ -75,11 +84,17 @@ class SmoothedPlannerAgent:
                     robot[K.R_Y] = true_pose[1] + self.rng.normal(0.0, self.sigma_xy)
                     robot[K.R_YAW] = true_pose[2] + self.rng.normal(0.0, self.sigma_yaw)
                 self.planner.act(self.env)
-                mean += soft_targets(self.planner.last_action_costs[None], self.temperature)[0]
+                costs = self.planner.last_action_costs
+                if self.aggregate == "soft":
+                    mean -= soft_targets(costs[None], self.temperature)[0]
+                elif self.aggregate == "cost":
+                    mean += costs - costs.min()
+                else:
+                    mean += np.log1p((costs - costs.min()) / self.temperature)
         finally:
             robot[K.R_X], robot[K.R_Y], robot[K.R_YAW] = true_pose
         self.planning_time_s = time.perf_counter() - start
-        return int(mean.argmax())
+        return int(mean.argmin())
 
 
 def main() -> None:
@@ -90,6 +105,9 @@ def main() -> None:
     parser.add_argument("--sigma-yaw", type=float, default=3.0, help="heading jitter, degrees (std)")
     parser.add_argument("--temperature", type=float, default=0.15, help="soft-target temperature (cost units)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the jitter")
+    parser.add_argument("--aggregate", choices=AGGREGATES, default="soft",
+                        help="averaged over the poses: soft targets (arg-max), excess costs or log1p(excess/T) "
+                             "(arg-min)")
     parser.add_argument("--planner-set", action="append", default=[], metavar="KEY=VALUE",
                         help="a LocalPlannerConfig setting of the teacher (repeatable), e.g. trap_cost=1000")
     args = parser.parse_args()
@@ -97,7 +115,7 @@ def main() -> None:
 
     def factory(env):
         return SmoothedPlannerAgent(env, args.samples, args.sigma_xy, args.sigma_yaw, args.temperature, args.seed,
-                                    local)
+                                    local, args.aggregate)
 
     start = time.perf_counter()
     traces = evaluate(factory, "sim", "test", episodes=args.episodes, algo="smoothed-planner",
@@ -114,6 +132,7 @@ def main() -> None:
             standing += bool(len(trace.speed) >= 100 and np.all(np.abs(trace.speed[-100:]) < STOPPED_SPEED))
     print(json.dumps({"episodes": len(traces), "samples": args.samples, "sigma_xy": args.sigma_xy,
                       "sigma_yaw_deg": args.sigma_yaw, "temperature": args.temperature,
+                      "aggregate": args.aggregate,
                       "planner": args.planner_set, "success_rate": float(np.mean([t.success for t in traces])),
                       "outcomes": outcomes,
                       "timeouts_standing": standing, "failed": failed,

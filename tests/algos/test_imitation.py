@@ -12,6 +12,7 @@ from visnav.algos.imitation import (
     ExpertLabeller,
     LabelledBuffer,
     PhotometricJitter,
+    cost_logits,
     fatal_actions,
     imitation_loss,
     soft_targets,
@@ -97,6 +98,51 @@ def test_sharp_weight_counts_sure_targets_more():
     assert sharp[0].abs().sum() / sharp[1].abs().sum() > 4 * plain[0].abs().sum() / plain[1].abs().sum()
 
 
+def test_cost_logits_are_minus_log1p_of_the_excess_cost():
+    costs = np.array([[2.0, 2.15, 1002.0, 2.0, 3.5, 2.3]])
+    logits = cost_logits(costs, 0.15)
+    np.testing.assert_allclose(logits[0], -np.log1p(np.array([0.0, 0.15, 1000.0, 0.0, 1.5, 0.3]) / 0.15), rtol=1e-6)
+    assert logits.dtype == np.float32 and logits[0, 0] == 0.0 and logits[0, 1] == pytest.approx(-np.log(2))
+    assert -9.0 < logits[0, 2] < -8.5  # a predicted collision: far below, not thousands below
+    np.testing.assert_allclose(cost_logits(costs + 50.0, 0.15), logits)  # only the excess matters
+
+
+def test_cost_regression_is_a_centred_squared_error():
+    logits = torch.tensor([[2.0, 0.0, -1.0], [0.5, 0.5, 3.0]])
+    targets = torch.tensor([[0.0, -0.7, -8.8], [-2.0, 0.0, -0.5]])
+    error = logits - targets
+    centred = error - error.mean(1, keepdim=True)
+    np.testing.assert_allclose(imitation_loss(logits, targets, regression=True).item(),
+                               0.5 * centred.pow(2).mean().item(), rtol=1e-6)
+    # a common shift of a state's logits changes neither the policy nor the loss
+    shifted = logits + torch.tensor([[5.0], [-3.0]])
+    assert imitation_loss(shifted, targets, regression=True).item() == pytest.approx(
+        imitation_loss(logits, targets, regression=True).item(), rel=1e-6)
+    assert imitation_loss(targets + 1.0, targets, regression=True).item() == pytest.approx(0.0, abs=1e-10)
+
+
+def test_cost_regression_picks_the_least_expected_cost_where_states_look_alike():
+    """Two states the actor cannot tell apart (one shared logit vector). In 3 of 4 the planner finds action 0
+    best by a hair over action 1; in the 4th action 0 collides. The cross-entropy's fit still prefers action
+    0 (most often near the best); the regression's fit prefers action 1 (least expected cost)."""
+    costs = np.array([[0.0, 0.2, 1.0]] * 3 + [[1000.0, 0.0, 1.0]])
+    fits = {}
+    for regression in (False, True):
+        targets = torch.from_numpy(cost_logits(costs, 0.15) if regression else soft_targets(costs, 0.15))
+        shared = torch.zeros(1, 3, requires_grad=True)
+        optimizer = torch.optim.Adam([shared], lr=0.05)
+        for _ in range(2000):
+            optimizer.zero_grad()
+            imitation_loss(shared.expand(4, 3), targets, regression=regression).backward()
+            optimizer.step()
+        fits[regression] = shared.detach()[0]
+    assert fits[False].argmax() == 0
+    assert fits[True].argmax() == 1
+    # the regression's fit is the mean target, centred
+    mean = cost_logits(costs, 0.15).mean(0)
+    np.testing.assert_allclose((fits[True] - fits[True].mean()).numpy(), mean - mean.mean(), atol=1e-3)
+
+
 def test_fatal_actions_are_those_far_above_the_cheapest_and_never_the_cheapest():
     costs = np.array([[0.0, 0.05, 251.0, 1000.0, 250.0, 3.0], [900.0, 1300.0, 1000.0, 1151.0, 2000.0, 1150.0]])
     np.testing.assert_array_equal(fatal_actions(costs, 250.0), [[False, False, True, True, False, False],
@@ -129,8 +175,8 @@ def test_training_applies_the_unlikelihood_to_the_planners_fatal_actions(tmp_pat
     calls = []
     original = ir.imitation_loss
 
-    def spy(logits, targets, fatal=None, fatal_coef=0.0, sharp_weight=0.0):
-        assert sharp_weight == 2.0  # every imitation term gets the run's sharp weight
+    def spy(logits, targets, fatal=None, fatal_coef=0.0, sharp_weight=0.0, regression=False):
+        assert sharp_weight == 2.0 and not regression  # every imitation term gets the run's settings
         calls.append((fatal_coef, fatal.shape, bool(fatal.all(1).any()), bool((targets[fatal] < 1e-6).all()),
                       int(fatal.sum())))
         return original(logits, targets, fatal, fatal_coef, sharp_weight)
@@ -145,6 +191,37 @@ def test_training_applies_the_unlikelihood_to_the_planners_fatal_actions(tmp_pat
     assert all(coef == 0.5 and shape[1] == 6 and not all_fatal and zero_target
                for coef, shape, all_fatal, zero_target, _ in calls)
     assert sum(c[-1] for c in calls) > 0  # hard turns off the curve's road are fatal: masks are not all empty
+
+
+def test_cost_regression_trains_on_the_labellers_cost_logits(tmp_path, monkeypatch):
+    import visnav.algos.improved_reinforce as ir
+
+    calls = []
+    original = ir.imitation_loss
+
+    def spy(logits, targets, fatal=None, fatal_coef=0.0, sharp_weight=0.0, regression=False):
+        calls.append((regression, float(targets.max(1).values.abs().max()), float(targets.min())))
+        return original(logits, targets, fatal, fatal_coef, sharp_weight, regression)
+
+    monkeypatch.setattr(ir, "imitation_loss", spy)
+    train("improved-reinforce", tmp_path / "run", env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=480,
+          num_envs=8, imitation_steps=400, imitation_updates=1, imitation_batch_size=32, imitation_temperature=0.15,
+          imitation_objective="cost_regression", finetune_imitation_coef=1.0, eval_every=0, eval_episodes=2,
+          seed=0, progress=False, checkpoint_every=0)
+    assert len(calls) == 10 * 2 + 2  # rollout and replay while imitating, replay while fine-tuning
+    # every target row is a cost logit vector: 0 at the cheapest action, negative elsewhere, and the curve's
+    # hard turns off the road are priced as collisions (about −8.8)
+    assert all(regression and row_max == 0.0 for regression, row_max, _ in calls)
+    assert min(low for *_, low in calls) < -8.0
+
+
+def test_imitation_objective_is_checked():
+    with pytest.raises(ConfigError, match="imitation_objective: 'mse' is not one of cross_entropy, cost_regression"):
+        train("improved-reinforce", "/nonexistent/never", imitation_objective="mse")
+    for bad in ({}, {"imitation_sharp_weight": 1.0}, {"imitation_choice_weight": 0.5}):
+        settings = {"imitation_temperature": 0.15, **bad} if bad else {}
+        with pytest.raises(ConfigError, match="imitation_objective: cost_regression needs"):
+            train("improved-reinforce", "/nonexistent/never", imitation_objective="cost_regression", **settings)
 
 
 def test_fatal_settings_are_checked():

@@ -71,15 +71,18 @@ class ExpertLabeller:
         planner: overrides of the labelling planner's local-search settings (field name → value of
             :class:`~visnav.algos.planner.LocalPlannerConfig`, e.g. ``{"soft_dynamic": 1.6}``), applied
             before ``memoryless`` and ``first_hold``; ``None`` = the planner as it drives.
+        regression: the targets are :func:`cost_logits` (what the logits regress, see :func:`imitation_loss`)
+            instead of distributions; needs a temperature and no choice weight.
 
     Raises:
         ConfigError: the env is not visnav's native vector env, the temperature is negative, the
-            choice weight is outside [0, 1] or an override is not a planner setting (see
-            :func:`labelling_planner`).
+            choice weight is outside [0, 1], regression targets lack a temperature or have a choice weight,
+            or an override is not a planner setting (see :func:`labelling_planner`).
     """
 
     def __init__(self, envs: Any, temperature: float = 0.0, memoryless: bool = False, first_hold: int = 2,
-                 choice_weight: float = 0.0, planner: Mapping[str, Any] | None = None) -> None:
+                 choice_weight: float = 0.0, planner: Mapping[str, Any] | None = None,
+                 regression: bool = False) -> None:
         from visnav.algos.planner import BatchExpert
 
         sim = getattr(getattr(envs, "unwrapped", envs), "sim", None)
@@ -89,6 +92,10 @@ class ExpertLabeller:
             raise ConfigError("imitation_temperature: must not be negative")
         if not 0.0 <= choice_weight <= 1.0:
             raise ConfigError(f"imitation_choice_weight: {choice_weight} is outside [0, 1]")
+        if regression and (temperature <= 0 or choice_weight > 0):
+            raise ConfigError("imitation_objective: cost_regression needs imitation_temperature > 0 and no "
+                              "imitation_choice_weight")
+        self.regression = regression
         self.sim = sim
         self.choice_weight = choice_weight
         self.expert = BatchExpert(labelling_planner(planner, memoryless, first_hold))
@@ -104,6 +111,8 @@ class ExpertLabeller:
 
     def targets(self, costs: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """(N, 6) float32 imitation targets of (N, 6) per-action ``costs`` whose planner chose ``actions``."""
+        if self.regression:
+            return cost_logits(costs, self.temperature)
         soft = soft_targets(costs, self.temperature) if self.temperature > 0 else None
         if soft is not None and self.choice_weight == 0:
             return soft
@@ -202,6 +211,15 @@ def soft_targets(costs: np.ndarray, temperature: float) -> np.ndarray:
     z = -(costs - costs.min(axis=1, keepdims=True)) / temperature
     weights = np.exp(z)
     return (weights / weights.sum(axis=1, keepdims=True)).astype(np.float32)
+
+
+def cost_logits(costs: np.ndarray, temperature: float) -> np.ndarray:
+    """(N, A) float32 ``−log1p((costs − row min) / temperature)``: the logits a cost-regression policy learns.
+
+    0 for the cheapest action; a near-tie of one temperature is −0.69, a predicted collision (~1000 at T 0.15)
+    about −8.8, so a fatal action stays far below the rest without its cost's raw size ruling a squared loss.
+    """
+    return (-np.log1p((costs - costs.min(axis=1, keepdims=True)) / temperature)).astype(np.float32)
 
 
 class LabelledBuffer:
@@ -375,7 +393,7 @@ def fatal_actions(costs: np.ndarray, margin: float) -> np.ndarray:
 
 
 def imitation_loss(logits: torch.Tensor, targets: torch.Tensor, fatal: torch.Tensor | None = None,
-                   fatal_coef: float = 0.0, sharp_weight: float = 0.0) -> torch.Tensor:
+                   fatal_coef: float = 0.0, sharp_weight: float = 0.0, regression: bool = False) -> torch.Tensor:
     """Mean cross-entropy of the policy's logits to (N, A) target distributions (one-hot: the expert's actions),
     plus ``fatal_coef`` times the unlikelihood ``−log(1 − π(fatal))`` of the (N, A) bool ``fatal`` actions.
 
@@ -387,16 +405,31 @@ def imitation_loss(logits: torch.Tensor, targets: torch.Tensor, fatal: torch.Ten
     With ``sharp_weight`` w > 0 the cross-entropy is a weighted mean whose row weights grow linearly from 1
     (a uniform target) to 1 + w (a one-hot one) with the target's largest probability: the few states where
     the planner is sure (one action clearly best) count more than the many near-ties of an open road.
+
+    With ``regression`` the targets are :func:`cost_logits` and the loss is half the mean squared error between
+    them and the logits, both centred over the actions (a softmax ignores a common shift). A squared loss
+    learns the conditional mean, so where the camera cannot tell states apart the logits become minus the
+    *expected* cost of each action and their arg-max is the action of least expected cost, while the
+    cross-entropy learns the mean soft target, whose arg-max is the action most often near the best even if it
+    is fatal in some of those states. ``sharp_weight`` does not apply to it.
     """
     log_probs = torch.log_softmax(logits, dim=1)
-    cross_entropy = -(targets * log_probs).sum(dim=1)
-    if sharp_weight > 0:
-        uniform = 1.0 / targets.shape[1]
-        weights = 1.0 + sharp_weight * (targets.max(dim=1).values - uniform) / (1.0 - uniform)
-        loss = (weights * cross_entropy).sum() / weights.sum()
+    if regression:
+        error = logits - targets
+        loss = 0.5 * (error - error.mean(dim=1, keepdim=True)).pow(2).mean()
     else:
-        loss = cross_entropy.mean()
+        loss = _cross_entropy(log_probs, targets, sharp_weight)
     if fatal is not None and fatal_coef > 0:
         log_safe = torch.logsumexp(log_probs.masked_fill(fatal, float("-inf")), dim=1)  # log(1 − π(fatal))
         loss = loss - fatal_coef * log_safe.mean()
     return loss
+
+
+def _cross_entropy(log_probs: torch.Tensor, targets: torch.Tensor, sharp_weight: float) -> torch.Tensor:
+    """The (weighted) mean cross-entropy of :func:`imitation_loss`."""
+    cross_entropy = -(targets * log_probs).sum(dim=1)
+    if sharp_weight > 0:
+        uniform = 1.0 / targets.shape[1]
+        weights = 1.0 + sharp_weight * (targets.max(dim=1).values - uniform) / (1.0 - uniform)
+        return (weights * cross_entropy).sum() / weights.sum()
+    return cross_entropy.mean()

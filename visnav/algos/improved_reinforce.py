@@ -28,6 +28,7 @@ action is executed instead of the policy's (DAgger). After the warm start,
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -50,6 +51,8 @@ from visnav.algos.run import Run
 from visnav.algos.torch_base import adam, decide, linear, make_policy, obs_tensor, pack, unpack
 from visnav.config import ConfigError
 from visnav.envs.decision import DecisionRule
+
+IMITATION_OBJECTIVES = ("cross_entropy", "cost_regression")
 
 
 @dataclass
@@ -118,6 +121,12 @@ class Config(CommonConfig):
     """Weight the imitation cross-entropy of each state by ``1 + w·(max target − 1/A)/(1 − 1/A)`` (1 for a uniform
     target, 1 + w for a one-hot one), so the states where the planner is sure of one action count more than the
     near-ties of an open road (:func:`visnav.algos.imitation.imitation_loss`); 0 = a plain mean."""
+    imitation_objective: str = "cross_entropy"
+    """What the actor learns from the planner's costs: ``cross_entropy`` to the soft targets (their mean over the
+    states the camera cannot tell apart, whose arg-max is the action most often near the best) or
+    ``cost_regression``, the logits regress ``−log1p((c − min c)/T)`` with a squared loss (their mean, so the
+    arg-max is the action of least expected cost; :func:`visnav.algos.imitation.imitation_loss`). Needs
+    ``imitation_temperature`` > 0; ``imitation_sharp_weight`` and ``imitation_choice_weight`` do not apply."""
     imitation_memoryless: bool = False
     """Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a
     function of the current state alone; False = the planner exactly as it drives."""
@@ -198,6 +207,13 @@ class Config(CommonConfig):
             raise ConfigError("imitation_fatal_coef: must not be negative; imitation_fatal_margin: must be positive")
         if self.imitation_temperature < 0:
             raise ConfigError("imitation_temperature: must not be negative")
+        if self.imitation_objective not in IMITATION_OBJECTIVES:
+            raise ConfigError(f"imitation_objective: {self.imitation_objective!r} is not one of "
+                              f"{', '.join(IMITATION_OBJECTIVES)}")
+        if self.imitation_objective == "cost_regression" and (
+                self.imitation_temperature <= 0 or self.imitation_sharp_weight > 0 or self.imitation_choice_weight > 0):
+            raise ConfigError("imitation_objective: cost_regression needs imitation_temperature > 0 and neither "
+                              "imitation_sharp_weight nor imitation_choice_weight")
         if self.imitation_sharp_weight < 0:
             raise ConfigError("imitation_sharp_weight: must not be negative (0 = off)")
         if not 0.0 <= self.imitation_choice_weight <= 1.0:
@@ -273,10 +289,14 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         unpack(run.restored, policy, optimizer, rng)
 
     obs, _ = envs.reset(seed=run.env_seed)
+    regress = cfg.imitation_objective == "cost_regression"
+    bc = partial(imitation_loss, fatal_coef=cfg.imitation_fatal_coef, sharp_weight=cfg.imitation_sharp_weight,
+                 regression=regress)
     labeller = None
     if cfg.imitation_steps > step:
         labeller = ExpertLabeller(envs, cfg.imitation_temperature, cfg.imitation_memoryless,
-                                  cfg.imitation_first_hold, cfg.imitation_choice_weight, cfg.imitation_planner)
+                                  cfg.imitation_first_hold, cfg.imitation_choice_weight, cfg.imitation_planner,
+                                  regression=regress)
     keep_buffer = cfg.imitation_updates > 0 or cfg.finetune_imitation_coef > 0
     buffer = LabelledBuffer(cfg.imitation_buffer, obs, n_actions) if labeller is not None and keep_buffer else None
     hindsight = None
@@ -359,16 +379,14 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         value_loss = 0.5 * (target - values_t).pow(2).mean()
         entropy = torch.stack(entropies).mean()
         if imitating:  # warm start: the actor imitates the planner; the critic learns as usual
-            bc_loss = imitation_loss(torch.cat(all_logits), torch.cat(targets), torch.cat(fatal),
-                                     cfg.imitation_fatal_coef, cfg.imitation_sharp_weight)
+            bc_loss = bc(torch.cat(all_logits), torch.cat(targets), torch.cat(fatal))
             policy_loss = cfg.imitation_coef * bc_loss
         else:
             policy_loss = -(adv * torch.stack(logps)).mean()
         loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
         if not imitating and buffer is not None and cfg.finetune_imitation_coef > 0:
             replay_obs, replay_targets, replay_fatal = buffer.sample(cfg.imitation_batch_size, rng)
-            bc_loss = imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets, replay_fatal,
-                                     cfg.imitation_fatal_coef, cfg.imitation_sharp_weight)
+            bc_loss = bc(policy(jitter(replay_obs, rng))[0], replay_targets, replay_fatal)
             loss = loss + cfg.finetune_imitation_coef * bc_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -377,9 +395,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         if imitating and buffer is not None:
             for _ in range(cfg.imitation_updates):
                 replay_obs, replay_targets, replay_fatal = buffer.sample(cfg.imitation_batch_size, rng)
-                replay_loss = cfg.imitation_coef * imitation_loss(policy(jitter(replay_obs, rng))[0], replay_targets,
-                                                                  replay_fatal, cfg.imitation_fatal_coef,
-                                                                  cfg.imitation_sharp_weight)
+                replay_loss = cfg.imitation_coef * bc(policy(jitter(replay_obs, rng))[0], replay_targets, replay_fatal)
                 optimizer.zero_grad(set_to_none=True)
                 replay_loss.backward()
                 torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
