@@ -100,6 +100,12 @@ imitation_fatal_margin: 250.0
 # target, 1 + w for a one-hot one), so the states where the planner is sure of one action count more than the
 # near-ties of an open road (:func:`visnav.algos.imitation.imitation_loss`); 0 = a plain mean.
 imitation_sharp_weight: 0.0
+# What the actor learns from the planner's costs: ``cross_entropy`` to the soft targets (their mean over the
+# states the camera cannot tell apart, whose arg-max is the action most often near the best) or
+# ``cost_regression``, the logits regress ``−log1p((c − min c)/T)`` with a squared loss (their mean, so the arg-
+# max is the action of least expected cost; :func:`visnav.algos.imitation.imitation_loss`). Needs
+# ``imitation_temperature`` > 0; ``imitation_sharp_weight`` and ``imitation_choice_weight`` do not apply.
+imitation_objective: cross_entropy
 # Label with the planner without its hysteresis (no switch cost, no warm-started plan), so a label is a function
 # of the current state alone; False = the planner exactly as it drives.
 imitation_memoryless: false
