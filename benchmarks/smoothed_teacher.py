@@ -32,6 +32,7 @@ from visnav.algos.planner import ClassicalPlanner, LocalPlannerConfig, PlannerCo
 from visnav.commands import parse_assignments
 from visnav.config import from_dict
 from visnav.envs.stuck import STOPPED_SPEED
+from visnav.eval.metrics import episode_outcome
 from visnav.eval.runner import evaluate
 from visnav.sim import kernels as K
 
@@ -123,8 +124,7 @@ def main() -> None:
     outcomes: dict[str, int] = {}
     failed, standing = [], 0
     for trace in traces:
-        end = trace.extra["end"]  # the runner's label: goal, collision, battery or timeout
-        outcome = "success" if end == "goal" else (trace.collision_kind or end) if end == "collision" else end
+        outcome = episode_outcome(trace)
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
         if not trace.success:
             failed.append(trace.scenario_id)

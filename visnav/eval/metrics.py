@@ -141,6 +141,20 @@ def navigation_success(trace: EpisodeTrace) -> bool:
     return bool(trace.success and not trace.collision and not trace.timeout)
 
 
+def episode_outcome(trace: EpisodeTrace) -> str:
+    """How an episode ended, for failure tables: ``success``, the collision category (``pedestrian``,
+    ``vehicle``, ``static``, ``kerb``), ``timeout`` or ``battery``. Reads the runner's ``extra["end"]`` label
+    and falls back to the trace's flags for traces recorded without one."""
+    end = trace.extra.get("end")
+    if end is None:
+        end = "goal" if trace.success else "collision" if trace.collision else "timeout" if trace.timeout else "battery"
+    if end == "goal":
+        return "success"
+    if end == "collision":
+        return trace.collision_kind or "static"
+    return end
+
+
 def route_completion(trace: EpisodeTrace) -> float:
     """Percentage of the route completed: 100 on success, else max progress / route length."""
     if navigation_success(trace):
