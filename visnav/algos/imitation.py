@@ -92,9 +92,8 @@ class ExpertLabeller:
             raise ConfigError("imitation_temperature: must not be negative")
         if not 0.0 <= choice_weight <= 1.0:
             raise ConfigError(f"imitation_choice_weight: {choice_weight} is outside [0, 1]")
-        if regression and (temperature <= 0 or choice_weight > 0):
-            raise ConfigError("imitation_objective: cost_regression needs imitation_temperature > 0 and no "
-                              "imitation_choice_weight")
+        if regression:
+            check_cost_regression(temperature, choice_weight)
         self.regression = regression
         self.sim = sim
         self.choice_weight = choice_weight
@@ -211,6 +210,14 @@ def soft_targets(costs: np.ndarray, temperature: float) -> np.ndarray:
     z = -(costs - costs.min(axis=1, keepdims=True)) / temperature
     weights = np.exp(z)
     return (weights / weights.sum(axis=1, keepdims=True)).astype(np.float32)
+
+
+def check_cost_regression(temperature: float, choice_weight: float = 0.0, sharp_weight: float = 0.0) -> None:
+    """Raises a ConfigError unless cost-regression targets can be built with these settings (a temperature > 0,
+    neither a choice weight nor a sharp weight, which only apply to distributions)."""
+    if temperature <= 0 or choice_weight > 0 or sharp_weight > 0:
+        raise ConfigError("imitation_objective: cost_regression needs imitation_temperature > 0 and neither "
+                          "imitation_sharp_weight nor imitation_choice_weight")
 
 
 def cost_logits(costs: np.ndarray, temperature: float) -> np.ndarray:

@@ -42,6 +42,7 @@ from visnav.algos.imitation import (
     LabelledBuffer,
     LookaheadTargets,
     PhotometricJitter,
+    check_cost_regression,
     fatal_actions,
     imitation_loss,
     labelling_planner,
@@ -210,10 +211,8 @@ class Config(CommonConfig):
         if self.imitation_objective not in IMITATION_OBJECTIVES:
             raise ConfigError(f"imitation_objective: {self.imitation_objective!r} is not one of "
                               f"{', '.join(IMITATION_OBJECTIVES)}")
-        if self.imitation_objective == "cost_regression" and (
-                self.imitation_temperature <= 0 or self.imitation_sharp_weight > 0 or self.imitation_choice_weight > 0):
-            raise ConfigError("imitation_objective: cost_regression needs imitation_temperature > 0 and neither "
-                              "imitation_sharp_weight nor imitation_choice_weight")
+        if self.imitation_objective == "cost_regression":
+            check_cost_regression(self.imitation_temperature, self.imitation_choice_weight, self.imitation_sharp_weight)
         if self.imitation_sharp_weight < 0:
             raise ConfigError("imitation_sharp_weight: must not be negative (0 = off)")
         if not 0.0 <= self.imitation_choice_weight <= 1.0:
