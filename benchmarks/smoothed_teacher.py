@@ -27,12 +27,11 @@ import time
 
 import numpy as np
 
-from visnav.algos.imitation import soft_targets
+from visnav.algos.imitation import cost_logits, soft_targets
 from visnav.algos.planner import ClassicalPlanner, LocalPlannerConfig, PlannerConfig
 from visnav.commands import parse_assignments
 from visnav.config import from_dict
-from visnav.envs.stuck import STOPPED_SPEED
-from visnav.eval.metrics import episode_outcome
+from visnav.eval.metrics import ended_standing, episode_outcome
 from visnav.eval.runner import evaluate
 from visnav.sim import kernels as K
 
@@ -91,7 +90,7 @@ class SmoothedPlannerAgent:
                 elif self.aggregate == "cost":
                     mean += costs - costs.min()
                 else:
-                    mean += np.log1p((costs - costs.min()) / self.temperature)
+                    mean -= cost_logits(costs[None], self.temperature)[0]
         finally:
             robot[K.R_X], robot[K.R_Y], robot[K.R_YAW] = true_pose
         self.planning_time_s = time.perf_counter() - start
@@ -128,8 +127,7 @@ def main() -> None:
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
         if not trace.success:
             failed.append(trace.scenario_id)
-        if outcome == "timeout":  # stood still for its last 100 decisions: a trap or a deadlock, not a slow drive
-            standing += bool(len(trace.speed) >= 100 and np.all(np.abs(trace.speed[-100:]) < STOPPED_SPEED))
+        standing += outcome == "timeout" and ended_standing(trace)
     print(json.dumps({"episodes": len(traces), "samples": args.samples, "sigma_xy": args.sigma_xy,
                       "sigma_yaw_deg": args.sigma_yaw, "temperature": args.temperature,
                       "aggregate": args.aggregate,

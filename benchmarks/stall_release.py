@@ -33,7 +33,7 @@ import torch
 from visnav.agents import load_agent
 from visnav.algos.planner import PlannerAgent
 from visnav.envs.stuck import STOPPED_SPEED
-from visnav.eval.metrics import episode_outcome
+from visnav.eval.metrics import ended_standing, episode_outcome
 from visnav.eval.runner import evaluate
 from visnav.sim import kernels as K
 from visnav.sim.robot import BRAKE_ACTION
@@ -107,8 +107,7 @@ def main() -> None:
     for trace in traces:
         outcome = episode_outcome(trace)
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
-        if outcome == "timeout":
-            standing += bool(len(trace.speed) >= 100 and np.all(np.abs(trace.speed[-100:]) < STOPPED_SPEED))
+        standing += outcome == "timeout" and ended_standing(trace)
     print(json.dumps({"checkpoint": args.checkpoint, "release": args.release, "after": args.after,
                       "hold": args.hold, "episodes": len(traces),
                       "success_rate": float(np.mean([t.success for t in traces])), "outcomes": outcomes,

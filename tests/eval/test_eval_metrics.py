@@ -19,6 +19,7 @@ from visnav.eval.metrics import (
     cte_rms,
     discounted_returns,
     driving_score,
+    ended_standing,
     episode_metrics,
     episode_outcome,
     fault_events,
@@ -385,3 +386,11 @@ def test_episode_outcome_names_how_the_episode_ended(make_trace):
     assert episode_outcome(make_trace(success=False, collision=True, collision_kind="kerb")) == "kerb"
     assert episode_outcome(make_trace(success=False, timeout=True)) == "timeout"
     assert episode_outcome(make_trace()) == "success"
+
+
+def test_ended_standing_needs_the_last_decisions_all_below_the_stopped_speed(make_trace):
+    speed = np.r_[np.full(50, 1.0), np.full(100, 0.01)]
+    assert ended_standing(make_trace(speed=speed))
+    assert not ended_standing(make_trace(speed=np.r_[speed[:-1], 0.2]))  # moving again at the end
+    assert not ended_standing(make_trace(speed=np.full(99, 0.0)))  # too short to tell
+    assert ended_standing(make_trace(speed=np.full(10, 0.0)), decisions=10)

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
+from visnav.envs.stuck import STOPPED_SPEED
 from visnav.eval.records import (
     BRAKE,
     LEFT_ACTIONS,
@@ -153,6 +154,12 @@ def episode_outcome(trace: EpisodeTrace) -> str:
     if end == "collision":
         return trace.collision_kind or "static"
     return end
+
+
+def ended_standing(trace: EpisodeTrace, decisions: int = 100) -> bool:
+    """Whether the robot stood still (slower than :data:`visnav.envs.stuck.STOPPED_SPEED`) for the episode's
+    last ``decisions`` decisions: a time-out of this kind is a trap or a deadlock, not a slow drive."""
+    return bool(len(trace.speed) >= decisions and np.all(np.abs(trace.speed[-decisions:]) < STOPPED_SPEED))
 
 
 def route_completion(trace: EpisodeTrace) -> float:
