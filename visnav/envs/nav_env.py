@@ -6,43 +6,22 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
-from visnav.envs.depth_scan import SCAN_KEY, DepthScan
-from visnav.envs.flow_features import FLOW_KEY, FlowFeatures, flow_config_for
-from visnav.envs.objects import OBJECTS_DIM, nearest_objects
-from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
-from visnav.envs.route import ROUTE_DIM, route_points
+from visnav.envs.observations import ObservationAssembler, observation_space
 from visnav.envs.scenario_source import Instance, LayoutSource, ScenarioSource, report_outcome
 from visnav.envs.stuck import StuckMonitor
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.conditions import WeatherParameters
-from visnav.sim.kernels import STATE_CLIP, TERM_NAMES
+from visnav.sim.kernels import TERM_NAMES
 from visnav.sim.noise import apply_noise
 from visnav.sim.simulator import BatchSimulator
 from visnav.sim.topdown import top_down
 from visnav.sim.weather import apply_weather
 
 COLLISION_KINDS = (*W.KIND_NAMES, "kerb")
-
-
-def observation_space(cfg: EnvConfig) -> spaces.Dict:
-    """The Dict observation space of an environment config."""
-    h, w = cfg.camera.height, cfg.camera.width
-    parts = {
-        "rgb": spaces.Box(0, 255, shape=(3, h, w), dtype=np.uint8),
-        "depth": spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
-        "state": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(8,), dtype=np.float32),
-        "route": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(ROUTE_DIM,), dtype=np.float32),
-        "objects": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(OBJECTS_DIM,), dtype=np.float32),
-        PAST_DEPTH_KEY: spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
-        SCAN_KEY: spaces.Box(0.0, 1.0, shape=(w,), dtype=np.float32),
-        FLOW_KEY: spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(flow_config_for(cfg).feature_dim,), dtype=np.float32),
-    }
-    return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
 
 
 def make_source(cfg: EnvConfig) -> ScenarioSource:
@@ -130,10 +109,7 @@ class VisNavEnv(gym.Env):
         self.action_space = self._actions.space
         self.observation_space = observation_space(self.cfg)
         self._source = source if source is not None else make_source(self.cfg)
-        self._keys = self.cfg.observation_keys
-        self._past_depth = PastDepth.for_config(self.cfg, 1)
-        self._scan = DepthScan.for_config(self.cfg)
-        self._flow = FlowFeatures.for_config(self.cfg, 1)
+        self._assemble = ObservationAssembler(self.cfg, 1)
         self._stuck = StuckMonitor.for_config(self.cfg, 1)
         self.instance: Instance | None = None
         self._trail: list[tuple[float, float]] = []
@@ -174,22 +150,8 @@ class VisNavEnv(gym.Env):
         rgb, depth = sensor_frames(self.sim.rgb[0], self.sim.depth[0], self.instance.weather, self.cfg,
                                    self.np_random, sheltered=self.sim.under_roof(0))
         self._last_rgb = rgb
-        obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[0].copy()}
-        if "route" in self._keys:
-            obs["route"] = route_points(self.sim, np.zeros(1, dtype=np.int64))[0]
-        if "objects" in self._keys:
-            obs["objects"] = nearest_objects(self.sim, np.zeros(1, dtype=np.int64))[0]
-        if self._past_depth is not None:
-            batch = depth[None]
-            past = self._past_depth.start(np.zeros(1, dtype=np.int64), batch) if start else self._past_depth.push(batch)
-            obs[PAST_DEPTH_KEY] = past[0]
-        if self._scan is not None:
-            obs[SCAN_KEY] = self._scan(depth[None])[0]
-        if self._flow is not None:
-            batch = rgb[None]
-            flow = self._flow.start(np.zeros(1, dtype=np.int64), batch) if start else self._flow.push(batch)
-            obs[FLOW_KEY] = flow[0]
-        return {k: obs[k] for k in self._keys}
+        obs = self._assemble(self.sim, np.zeros(1, dtype=np.int64), rgb[None], depth[None], start)
+        return {k: v[0] for k, v in obs.items()}
 
     def scenario_info(self) -> dict[str, Any]:
         """Description of the current instance (layout, seed, route length, conditions)."""

@@ -19,12 +19,8 @@ from gymnasium.vector.utils import batch_space
 
 from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig, env_config_from_kwargs
-from visnav.envs.depth_scan import SCAN_KEY, DepthScan
-from visnav.envs.flow_features import FLOW_KEY, FlowFeatures
-from visnav.envs.nav_env import make_source, observation_space, step_info
-from visnav.envs.objects import nearest_objects
-from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
-from visnav.envs.route import route_points
+from visnav.envs.nav_env import make_source, step_info
+from visnav.envs.observations import ObservationAssembler, observation_space
 from visnav.envs.scenario_source import report_outcome
 from visnav.envs.stuck import StuckMonitor
 from visnav.sim import kernels as K
@@ -72,10 +68,7 @@ class VisNavVectorEnv(VectorEnv):
         self._source = make_source(self.cfg)
         self._rngs = [np.random.default_rng(i) for i in range(num_envs)]
         self._noise_rng = np.random.default_rng(0)
-        self._keys = self.cfg.observation_keys
-        self._past_depth = PastDepth.for_config(self.cfg, num_envs)
-        self._scan = DepthScan.for_config(self.cfg)
-        self._flow = FlowFeatures.for_config(self.cfg, num_envs)
+        self._assemble = ObservationAssembler(self.cfg, num_envs)
         self._stuck = StuckMonitor.for_config(self.cfg, num_envs)
         self.instances: list = [None] * num_envs
         self.episode_returns = np.zeros(num_envs)
@@ -174,18 +167,7 @@ class VisNavVectorEnv(VectorEnv):
                            out_rgb=rgb[k], out_depth=depth[k])
         if self.cfg.noise.enabled:
             rgb, depth = apply_noise(rgb, depth, self.cfg.noise, self._noise_rng, self.cfg.camera.depth_range)
-        obs = {"rgb": rgb, "depth": depth, "state": self.sim.state[sel].copy()}
-        if "route" in self._keys:
-            obs["route"] = route_points(self.sim, sel)
-        if "objects" in self._keys:
-            obs["objects"] = nearest_objects(self.sim, sel)
-        if self._past_depth is not None:
-            obs[PAST_DEPTH_KEY] = self._past_depth.start(sel, depth) if start else self._past_depth.push(depth)
-        if self._scan is not None:
-            obs[SCAN_KEY] = self._scan(depth)
-        if self._flow is not None:
-            obs[FLOW_KEY] = self._flow.start(sel, rgb) if start else self._flow.push(rgb)
-        return {k: obs[k] for k in self._keys}
+        return self._assemble(self.sim, sel, rgb, depth, start)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None or self.instances[0] is None:

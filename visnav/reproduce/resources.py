@@ -68,7 +68,7 @@ def _subprocess_mb(script: str, *args: str) -> float:
 def observation_for(agent: Any, seed: int = 0) -> dict[str, np.ndarray]:
     """A random raw observation of the env the agent was trained on (its observation keys and camera)."""
     from visnav.envs.config import env_config_from_kwargs
-    from visnav.envs.nav_env import observation_space
+    from visnav.envs.observations import observation_space
 
     space = observation_space(env_config_from_kwargs("suite", dict(agent.env_kwargs)))
     space.seed(seed)
