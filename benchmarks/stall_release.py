@@ -76,8 +76,7 @@ class ReleasedAgent:
         self._left -= 1
         if planned is not None:
             return planned
-        with torch.no_grad():
-            logits = self.policy.policy(self.policy._batch(obs))[0][0].numpy().astype(np.float64)
+        logits = self.policy.logits(obs).astype(np.float64)
         logits[BRAKE_ACTION] = -np.inf
         return int(logits.argmax())
 

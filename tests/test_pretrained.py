@@ -43,6 +43,8 @@ def test_load_agent_pretrained_drives_an_episode():
     for _ in range(30):
         action = agent.act(obs, deterministic=True)
         assert env.action_space.contains(action)
+        logits = agent.logits(obs)
+        assert logits.shape == (env.action_space.n,) and action == int(logits.argmax())
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             break

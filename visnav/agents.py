@@ -46,6 +46,13 @@ class PolicyAgent:
 
         return obs_tensor({k: np.asarray(v)[None] for k, v in obs.items()})
 
+    def logits(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """The actor's action logits (n_actions,) for one raw observation (what the decision rule reads)."""
+        import torch
+
+        with torch.no_grad():
+            return self.policy(self._batch(obs))[0][0].numpy()
+
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int | np.ndarray:
         """The command for one raw observation: an action index, or the interpolation scores (see the class).
 
