@@ -15,6 +15,7 @@ from visnav.config import ConfigError
 
 VERBS = (
     "visnav.commands.bench",
+    "visnav.commands.debias",
     "visnav.commands.demo",
     "visnav.commands.evaluate",
     "visnav.commands.export",

@@ -1,0 +1,130 @@
+"""Post-hoc logit adjustment: take the policy's average preference for each action out of its greedy choice.
+
+An imitator of soft targets learns an output that is close to uniform wherever the planner's first-action
+costs nearly tie (docs/training.md, sessions 9 and 11), and its arg-max then falls on the action it favours
+on average — straight — where the planner would already drift aside. Logit adjustment (Menon et al. 2021,
+"Long-tail learning via logit adjustment") removes a learned class prior from a classifier's scores:
+``logits(a) − τ · log π̄(a)``, with π̄ the policy's mean action distribution over the states it drives
+itself. The shift is the same for every state, so it is folded into the bias of the actor's output layer: the
+adjusted checkpoint is an ordinary one, and ``visnav evaluate``, ``visnav export`` (ONNX) and
+``visnav.load_agent`` all drive the adjusted policy at no extra cost.
+
+π̄ and the choice of τ come from the suite's *training* split only (greedy episodes, one per scenario, as the
+training-time evaluation runs them), so the test split stays untouched by the selection (other envs: the run's
+own env, on the training-time evaluation's instances).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from visnav.algos.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from visnav.algos.evaluation import Evaluator
+from visnav.algos.torch_base import load_policy, obs_tensor
+
+#: Seed of the greedy episodes (the training-time evaluation's, so their figures compare with it).
+EPISODE_SEED = 1_000_000
+
+
+def actor_output_bias_key(tensors: dict[str, torch.Tensor]) -> str:
+    """The name of the actor's output-layer bias among a checkpoint's tensors (``policy/actor.<last>.bias``)."""
+    found = [(int(m.group(1)), k) for k in tensors if (m := re.fullmatch(r"policy/actor\.(\d+)\.bias", k))]
+    if not found:
+        raise CheckpointError("the checkpoint has no actor output layer (policy/actor.<i>.bias)")
+    return max(found)[1]
+
+
+#: The env whose scenarios are split into training and test sets.
+SUITE_ENV = "VisNav-Suite-v0"
+
+
+def greedy_success(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, Any], episodes: int,
+                   shift: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+    """Greedy success of ``policy`` (its logits plus ``shift``), one episode on each of ``episodes`` instances.
+
+    On the suite the instances are the first ``episodes`` scenarios of ``env_kwargs["split"]``.
+
+    Returns:
+        ``(success rate, the mean softmax of the unshifted policy over every decision driven)``.
+    """
+    offset = torch.zeros(1) if shift is None else torch.as_tensor(shift, dtype=torch.float32)
+    total, count = torch.zeros(0, dtype=torch.float64), 0
+
+    def act(obs) -> np.ndarray:
+        nonlocal total, count
+        with torch.no_grad():
+            logits = policy(obs_tensor(obs))[0]
+        probs = torch.softmax(logits, 1).sum(0).double()
+        total = probs if count == 0 else total + probs
+        count += logits.shape[0]
+        return (logits + offset).argmax(1).numpy()
+
+    evaluator = Evaluator(env_id, env_kwargs, episodes, EPISODE_SEED)
+    try:
+        rate = evaluator(act)["success_rate"]
+    finally:
+        evaluator.close()
+    return rate, (total / count).numpy()
+
+
+def adjustment(prior: np.ndarray, tau: float) -> np.ndarray:
+    """The shift ``−τ · log π̄`` added to the logits (centred, so the logits keep their mean)."""
+    shift = -tau * np.log(np.asarray(prior, dtype=np.float64))
+    return (shift - shift.mean()).astype(np.float32)
+
+
+def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[float], episodes: int = 400,
+                      progress: Any = None) -> dict[str, Any]:
+    """Estimates the policy's action prior, picks τ on the training split, writes the adjusted checkpoint.
+
+    Args:
+        checkpoint: an ``improved-reinforce`` / ``reinforce`` checkpoint (compressed or not) with discrete actions.
+        out_dir: folder for the adjusted checkpoint (one ``step_*.safetensors`` + ``.json`` pair).
+        taus: candidate strengths; with more than one, each is driven on the training split and the one
+            with the highest success is kept (the smallest among equals). 0 means no adjustment.
+        episodes: training-split scenarios (the first N) for the prior and for each candidate.
+        progress: called with a one-line message after each evaluation (e.g. ``print``).
+
+    Returns:
+        A summary: the prior, every candidate's training-split success, the chosen τ, the written path.
+    """
+    if not taus or any(t < 0 for t in taus):
+        raise ValueError(f"taus must be a non-empty list of values >= 0, got {taus}")
+    tensors, meta = load_checkpoint(checkpoint)
+    if "logit_adjustment" in meta:
+        done = meta["logit_adjustment"]["tau"]
+        raise CheckpointError(f"checkpoint {checkpoint} is already logit-adjusted (tau {done})")
+    key = actor_output_bias_key(tensors)
+    policy, _ = load_policy(checkpoint)
+    env_id = meta["config"]["env_id"]
+    env_kwargs = dict(meta["config"].get("env_kwargs") or {})
+    if env_id == SUITE_ENV:
+        env_kwargs["split"] = "train"
+    base, prior = greedy_success(policy, env_id, env_kwargs, episodes)
+    if progress:
+        progress(f"tau 0: training-split success {100 * base:.1f} %; prior {np.round(prior, 3).tolist()}")
+    if np.any(prior <= 0):
+        raise ValueError("an action never has probability above 0; the prior cannot be taken out")
+    success = {0.0: base}
+    for tau in sorted(set(taus) - {0.0}):
+        success[tau] = greedy_success(policy, env_id, env_kwargs, episodes, shift=adjustment(prior, tau))[0]
+        if progress:
+            progress(f"tau {tau:g}: training-split success {100 * success[tau]:.1f} %")
+    best = max(success[t] for t in set(taus))
+    tau = min(t for t in set(taus) if success[t] == best)
+    weights = {k: v for k, v in tensors.items() if k.startswith("policy/")}
+    bias = weights[key]
+    weights[key] = (bias.float() + torch.from_numpy(adjustment(prior, tau))).to(bias.dtype)
+    record = {"tau": tau, "prior": prior.tolist(), "env_id": env_id, "episodes": episodes,
+              "split": env_kwargs.get("split"),
+              "seed": EPISODE_SEED, "train_success": {f"{t:g}": success[t] for t in sorted(success)},
+              "source": str(checkpoint)}
+    keep = {k: v for k, v in meta.items() if k in ("algo", "config", "compressed")}  # no optimizer: not resumable
+    path = save_checkpoint(out_dir, int(meta.get("step", 0)), weights, {**keep, "logit_adjustment": record}, keep=1)
+    return {**record, "checkpoint": str(path)}
+
