@@ -33,11 +33,9 @@ def test_adjustment_penalises_the_common_actions_and_keeps_the_mean():
 
 
 def test_adjusted_checkpoint_drives_the_shifted_logits(straight_checkpoint, tmp_path):
-    summary = LA.adjust_checkpoint(straight_checkpoint, tmp_path / "adj", [0.0, 0.5], episodes=2)
-    assert set(summary["train_success"]) == {"0", "0.5"}
-    best = max(summary["train_success"].values())
-    assert summary["train_success"][f"{summary['tau']:g}"] == best
-    assert summary["tau"] == min(t for t in (0.0, 0.5) if summary["train_success"][f"{t:g}"] == best)
+    summary = LA.adjust_checkpoint(straight_checkpoint, tmp_path / "adj", [0.5], episodes=2)
+    assert set(summary["train_success"]) == {"0", "0.5"} and summary["tau"] == 0.5  # no tau 0 to test against
+    assert summary["p_value_vs_0"] is None
     prior = np.array(summary["prior"])
     assert prior.shape == (6,) and prior.sum() == pytest.approx(1.0, abs=1e-5) and (prior > 0).all()
     original, adjusted = load_agent(straight_checkpoint), load_agent(summary["checkpoint"])
@@ -52,20 +50,35 @@ def test_adjusted_checkpoint_drives_the_shifted_logits(straight_checkpoint, tmp_
         LA.adjust_checkpoint(summary["checkpoint"], tmp_path / "twice", [0.5], episodes=2)
 
 
-def test_the_most_successful_tau_is_kept_and_ties_go_to_the_smaller(straight_checkpoint, tmp_path, monkeypatch):
-    prior = np.array([0.5, 0.1, 0.1, 0.1, 0.1, 0.1])
-    rates = {0.0: 0.70, 0.25: 0.80, 0.5: 0.80, 0.75: 0.60}
+def _fake_episodes(monkeypatch, prior, successes):
+    """greedy_success replaced: tau -> that many of 100 scenarios succeed (the first ones)."""
 
     def fake(policy, env_id, env_kwargs, episodes, shift=None):
         assert env_kwargs.get("split") is None  # the straight env has no split; the suite's would be "train"
-        tau = 0.0 if shift is None else next(t for t in rates if np.allclose(shift, LA.adjustment(prior, t)))
-        return rates[tau], prior
+        tau = 0.0 if shift is None else next(t for t in successes if np.allclose(shift, LA.adjustment(prior, t)))
+        return np.arange(100) < successes[tau], prior
 
     monkeypatch.setattr(LA, "greedy_success", fake)
-    summary = LA.adjust_checkpoint(straight_checkpoint, tmp_path / "a", [0.75, 0.5, 0.25, 0.0], episodes=3)
+
+
+def test_the_most_successful_tau_is_kept_and_ties_go_to_the_smaller(straight_checkpoint, tmp_path, monkeypatch):
+    prior = np.array([0.5, 0.1, 0.1, 0.1, 0.1, 0.1])
+    _fake_episodes(monkeypatch, prior, {0.0: 70, 0.25: 80, 0.5: 80, 0.75: 60})
+    summary = LA.adjust_checkpoint(straight_checkpoint, tmp_path / "a", [0.75, 0.5, 0.25, 0.0], episodes=100)
     assert summary["tau"] == 0.25 and summary["train_success"] == {"0": 0.7, "0.25": 0.8, "0.5": 0.8, "0.75": 0.6}
+    assert summary["p_value_vs_0"] == pytest.approx(2 * 0.5 ** 10)  # 10 scenarios won, none lost
     # without 0 among the candidates the best listed one is applied even if it does worse than none
-    assert LA.adjust_checkpoint(straight_checkpoint, tmp_path / "b", [0.75], episodes=3)["tau"] == 0.75
+    assert LA.adjust_checkpoint(straight_checkpoint, tmp_path / "b", [0.75], episodes=100)["tau"] == 0.75
+
+
+def test_a_gain_within_noise_keeps_the_policy_unchanged(straight_checkpoint, tmp_path, monkeypatch):
+    prior = np.array([0.5, 0.1, 0.1, 0.1, 0.1, 0.1])
+    _fake_episodes(monkeypatch, prior, {0.0: 70, 0.5: 73})  # 3 more of 100: p = 0.25
+    summary = LA.adjust_checkpoint(straight_checkpoint, tmp_path / "a", [0.0, 0.5], episodes=100)
+    assert summary["tau"] == 0.0 and summary["p_value_vs_0"] == pytest.approx(0.25)
+    original, adjusted = load_agent(straight_checkpoint), load_agent(summary["checkpoint"])
+    for obs in _observations(2):
+        np.testing.assert_allclose(adjusted.logits(obs), original.logits(obs), atol=1e-6)
 
 
 def test_suite_prior_comes_from_the_training_split(monkeypatch, straight_checkpoint, tmp_path):
@@ -73,7 +86,7 @@ def test_suite_prior_comes_from_the_training_split(monkeypatch, straight_checkpo
 
     def fake(policy, env_id, env_kwargs, episodes, shift=None):
         seen.append((env_id, env_kwargs.get("split")))
-        return 0.5, np.full(6, 1 / 6)
+        return np.arange(3) < 2, np.full(6, 1 / 6)
 
     real_load = LA.load_checkpoint
 
@@ -89,7 +102,7 @@ def test_suite_prior_comes_from_the_training_split(monkeypatch, straight_checkpo
 
 
 def test_cli_debias_errors_are_one_line(straight_checkpoint, tmp_path, capsys):
-    for args in (["--tau", "-1"], ["--tau", "x"], ["--episodes", "0"]):
+    for args in (["--tau", "-1"], ["--tau", "x"], ["--episodes", "0"], ["--alpha", "1"]):
         capsys.readouterr()
         assert main(["debias", "--checkpoint", str(straight_checkpoint), "--out", str(tmp_path / "o"), *args]) == 2
         err = capsys.readouterr().err.strip().splitlines()

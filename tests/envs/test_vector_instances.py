@@ -40,3 +40,14 @@ def test_suite_evaluator_runs_the_first_n_scenarios_in_order():
     result = evaluator(brake)
     assert seen == [si.id for si in select_instances("sim", "test")[:4]]
     assert result["success_rate"] == 0.0  # braking never reaches a goal
+    assert evaluator.last_successes.tolist() == [False] * 4
+
+
+def test_evaluator_keeps_each_instances_success_in_order():
+    evaluator = Evaluator("VisNav-Straight-v0", SMALL, 3, 0)
+    result = evaluator(lambda obs: np.where(np.arange(3) == 1, 5, 0))  # instance 1 brakes, the others drive on
+    flags = evaluator.last_successes
+    assert flags.tolist() == [True, False, True] and flags.mean() == pytest.approx(result["success_rate"])
+    cut = Evaluator("VisNav-Straight-v0", SMALL, 2, 0, max_steps=3)  # nobody finishes: no flags to pair
+    cut(lambda obs: np.zeros(2, dtype=np.int64))
+    assert cut.last_successes is None

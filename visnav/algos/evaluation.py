@@ -33,6 +33,8 @@ class Evaluator:
                  vectorization: str = "auto", max_steps: int = 100_000) -> None:
         self.env = make_vector_env(env_id, episodes, env_kwargs, vectorization)
         self.episodes, self.seed, self.max_steps = episodes, seed, max_steps
+        #: per-instance success flags of the last call (instance order), for paired comparisons
+        self.last_successes: np.ndarray | None = None
 
     def __call__(self, act: ActFn) -> dict[str, float]:
         """Evaluates ``act`` (batched observation → actions).
@@ -54,6 +56,9 @@ class Evaluator:
         rets = [r[0] for r in results.values()]
         lens = [r[1] for r in results.values()]
         succ = [r[2] for r in results.values() if r[2] is not None]
+        flags = [results[i][2] for i in sorted(results)]
+        complete = len(results) == self.episodes and None not in flags
+        self.last_successes = np.array(flags, dtype=bool) if complete else None
         return {
             "success_rate": float(np.mean(succ)) if succ else float("nan"),
             "episodic_return": float(np.mean(rets)) if rets else float("nan"),

@@ -26,9 +26,12 @@ def _run(args: argparse.Namespace) -> None:
     taus = _taus(args.tau)
     if args.episodes < 1:
         raise CLIError("--episodes must be at least 1")
+    if not 0.0 < args.alpha < 1.0:
+        raise CLIError(f"--alpha must be in (0, 1), got {args.alpha}")
     log = None if args.json else (lambda line: print(line, file=sys.stderr, flush=True))
     try:
-        summary = adjust_checkpoint(args.checkpoint, args.out, taus, episodes=args.episodes, progress=log)
+        summary = adjust_checkpoint(args.checkpoint, args.out, taus, episodes=args.episodes, alpha=args.alpha,
+                                    progress=log)
     except (CheckpointError, ValueError) as exc:
         raise CLIError(str(exc)) from exc
     if args.json:
@@ -45,7 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "first --episodes training-split scenarios, take its mean action distribution "
                                    "pi_bar, and add -tau * log(pi_bar) to its logits, folded into the actor's output "
                                    "bias. With several --tau values each is driven on the same training-split "
-                                   "scenarios and the most successful is kept; the test split is never used. Writes a "
+                                   "scenarios and the most successful is kept, if it beats tau 0 significantly (exact "
+                                   "McNemar test, --alpha); the test split is never used. Writes a "
                                    "checkpoint that visnav evaluate / export / load_agent read like any other.")
     p.add_argument("--checkpoint", required=True,
                    help="improved-reinforce / reinforce checkpoint file or run folder (compressed or not)")
@@ -53,8 +57,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tau", default="0,0.25,0.5,0.75",
                    help="adjustment strength, or comma-separated candidates to choose from on the training split "
                         "(0 = unchanged; default 0,0.25,0.5,0.75)")
-    p.add_argument("--episodes", type=int, default=400,
+    p.add_argument("--episodes", type=int, default=800,
                    help="training-split scenarios (the first N, one greedy episode each) for the prior and for each "
-                        "candidate (default 400)")
+                        "candidate (default 800, the whole split: ~3.5 min per candidate on one core)")
+    p.add_argument("--alpha", type=float, default=0.05,
+                   help="significance a candidate needs over tau 0 to be kept (exact McNemar test; default 0.05)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object (no progress lines)")
     p.set_defaults(func=_run)

@@ -44,13 +44,13 @@ SUITE_ENV = "VisNav-Suite-v0"
 
 
 def greedy_success(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, Any], episodes: int,
-                   shift: np.ndarray | None = None) -> tuple[float, np.ndarray]:
+                   shift: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Greedy success of ``policy`` (its logits plus ``shift``), one episode on each of ``episodes`` instances.
 
     On the suite the instances are the first ``episodes`` scenarios of ``env_kwargs["split"]``.
 
     Returns:
-        ``(success rate, the mean softmax of the unshifted policy over every decision driven)``.
+        ``(each instance's success flag, the mean softmax of the unshifted policy over every decision driven)``.
     """
     offset = torch.zeros(1) if shift is None else torch.as_tensor(shift, dtype=torch.float32)
     total, count = torch.zeros(0, dtype=torch.float64), 0
@@ -66,10 +66,20 @@ def greedy_success(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, A
 
     evaluator = Evaluator(env_id, env_kwargs, episodes, EPISODE_SEED)
     try:
-        rate = evaluator(act)["success_rate"]
+        evaluator(act)
     finally:
         evaluator.close()
-    return rate, (total / count).numpy()
+    if evaluator.last_successes is None:
+        raise ValueError(f"{env_id} reports no success flag for every episode; cannot compare adjustments")
+    return evaluator.last_successes, (total / count).numpy()
+
+
+def paired_p_value(a: np.ndarray, b: np.ndarray) -> float:
+    """Exact McNemar p-value (two-sided) that two success vectors on the same instances differ."""
+    from statsmodels.stats.contingency_tables import mcnemar
+
+    table = [[int(np.sum(a & b)), int(np.sum(a & ~b))], [int(np.sum(~a & b)), int(np.sum(~a & ~b))]]
+    return float(mcnemar(table, exact=True).pvalue)
 
 
 def adjustment(prior: np.ndarray, tau: float) -> np.ndarray:
@@ -78,16 +88,19 @@ def adjustment(prior: np.ndarray, tau: float) -> np.ndarray:
     return (shift - shift.mean()).astype(np.float32)
 
 
-def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[float], episodes: int = 400,
-                      progress: Any = None) -> dict[str, Any]:
+def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[float], episodes: int = 800,
+                      alpha: float = 0.05, progress: Any = None) -> dict[str, Any]:
     """Estimates the policy's action prior, picks τ on the training split, writes the adjusted checkpoint.
 
     Args:
         checkpoint: an ``improved-reinforce`` / ``reinforce`` checkpoint (compressed or not) with discrete actions.
         out_dir: folder for the adjusted checkpoint (one ``step_*.safetensors`` + ``.json`` pair).
         taus: candidate strengths; with more than one, each is driven on the training split and the one
-            with the highest success is kept (the smallest among equals). 0 means no adjustment.
-        episodes: training-split scenarios (the first N) for the prior and for each candidate.
+            with the highest success is kept (the smallest among equals). 0 means no adjustment; when 0 is
+            a candidate, the best one replaces it only if it succeeds on significantly more scenarios
+            (exact McNemar test on the same scenarios, p < ``alpha``), so noise does not pick a shift.
+        episodes: training-split scenarios (the first N; the suite has 800) for the prior and each candidate.
+        alpha: significance level of that test.
         progress: called with a one-line message after each evaluation (e.g. ``print``).
 
     Returns:
@@ -105,24 +118,29 @@ def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[fl
     env_kwargs = dict(meta["config"].get("env_kwargs") or {})
     if env_id == SUITE_ENV:
         env_kwargs["split"] = "train"
-    base, prior = greedy_success(policy, env_id, env_kwargs, episodes)
+    flags = {}
+    flags[0.0], prior = greedy_success(policy, env_id, env_kwargs, episodes)
     if progress:
-        progress(f"tau 0: training-split success {100 * base:.1f} %; prior {np.round(prior, 3).tolist()}")
+        progress(f"tau 0: training-split success {100 * flags[0.0].mean():.1f} %; prior {np.round(prior, 3).tolist()}")
     if np.any(prior <= 0):
         raise ValueError("an action never has probability above 0; the prior cannot be taken out")
-    success = {0.0: base}
     for tau in sorted(set(taus) - {0.0}):
-        success[tau] = greedy_success(policy, env_id, env_kwargs, episodes, shift=adjustment(prior, tau))[0]
+        flags[tau] = greedy_success(policy, env_id, env_kwargs, episodes, shift=adjustment(prior, tau))[0]
         if progress:
-            progress(f"tau {tau:g}: training-split success {100 * success[tau]:.1f} %")
+            progress(f"tau {tau:g}: training-split success {100 * flags[tau].mean():.1f} %")
+    success = {t: float(f.mean()) for t, f in flags.items()}
     best = max(success[t] for t in set(taus))
     tau = min(t for t in set(taus) if success[t] == best)
+    p_value = paired_p_value(flags[tau], flags[0.0]) if 0.0 in taus and tau != 0.0 else None
+    if p_value is not None and p_value >= alpha:
+        tau = 0.0
     weights = {k: v for k, v in tensors.items() if k.startswith("policy/")}
     bias = weights[key]
     weights[key] = (bias.float() + torch.from_numpy(adjustment(prior, tau))).to(bias.dtype)
     record = {"tau": tau, "prior": prior.tolist(), "env_id": env_id, "episodes": episodes,
               "split": env_kwargs.get("split"),
               "seed": EPISODE_SEED, "train_success": {f"{t:g}": success[t] for t in sorted(success)},
+              "p_value_vs_0": p_value, "alpha": alpha,
               "source": str(checkpoint)}
     keep = {k: v for k, v in meta.items() if k in ("algo", "config", "compressed")}  # no optimizer: not resumable
     path = save_checkpoint(out_dir, int(meta.get("step", 0)), weights, {**keep, "logit_adjustment": record}, keep=1)
