@@ -109,3 +109,7 @@ def test_cli_debias_errors_are_one_line(straight_checkpoint, tmp_path, capsys):
         assert len(err) == 1 and args[0] in err[0]
     assert main(["debias", "--checkpoint", str(tmp_path / "missing"), "--out", str(tmp_path / "o")]) == 2
     assert "not found" in capsys.readouterr().err
+    ckpt_folder = straight_checkpoint / "checkpoints"
+    for out in (straight_checkpoint, ckpt_folder):  # writing into the source's folder would replace it
+        assert main(["debias", "--checkpoint", str(straight_checkpoint), "--out", str(out)]) == 2
+        assert "overwrite" in capsys.readouterr().err

@@ -108,6 +108,10 @@ def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[fl
     """
     if not taus or any(t < 0 for t in taus):
         raise ValueError(f"taus must be a non-empty list of values >= 0, got {taus}")
+    source = Path(checkpoint)
+    folders = {source.resolve(), (source / "checkpoints").resolve()} if source.is_dir() else {source.resolve().parent}
+    if Path(out_dir).resolve() in folders:
+        raise ValueError(f"--out {out_dir} would overwrite the checkpoint it adjusts; choose another folder")
     tensors, meta = load_checkpoint(checkpoint)
     if "logit_adjustment" in meta:
         done = meta["logit_adjustment"]["tau"]
