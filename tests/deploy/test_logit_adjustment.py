@@ -101,6 +101,19 @@ def test_suite_prior_comes_from_the_training_split(monkeypatch, straight_checkpo
     assert seen == [(LA.SUITE_ENV, "train")] * 2
 
 
+def test_continuous_policies_are_refused(straight_checkpoint, tmp_path, monkeypatch):
+    real_load = LA.load_checkpoint
+
+    def continuous(path):
+        tensors, meta = real_load(path)
+        meta["config"] = {**meta["config"], "env_kwargs": {"action_mode": "continuous"}}
+        return tensors, meta
+
+    monkeypatch.setattr(LA, "load_checkpoint", continuous)
+    with pytest.raises(ValueError, match="discrete actions"):
+        LA.adjust_checkpoint(straight_checkpoint, tmp_path / "c", [0.5], episodes=2)
+
+
 def test_cli_debias_errors_are_one_line(straight_checkpoint, tmp_path, capsys):
     for args in (["--tau", "-1"], ["--tau", "x"], ["--episodes", "0"], ["--alpha", "1"]):
         capsys.readouterr()

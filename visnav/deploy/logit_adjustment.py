@@ -29,6 +29,8 @@ from visnav.algos.torch_base import load_policy, obs_tensor
 
 #: Seed of the greedy episodes (the training-time evaluation's, so their figures compare with it).
 EPISODE_SEED = 1_000_000
+#: The env whose scenarios are split into training and test sets.
+SUITE_ENV = "VisNav-Suite-v0"
 
 
 def actor_output_bias_key(tensors: dict[str, torch.Tensor]) -> str:
@@ -37,10 +39,6 @@ def actor_output_bias_key(tensors: dict[str, torch.Tensor]) -> str:
     if not found:
         raise CheckpointError("the checkpoint has no actor output layer (policy/actor.<i>.bias)")
     return max(found)[1]
-
-
-#: The env whose scenarios are split into training and test sets.
-SUITE_ENV = "VisNav-Suite-v0"
 
 
 def greedy_success(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, Any], episodes: int,
@@ -53,14 +51,13 @@ def greedy_success(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, A
         ``(each instance's success flag, the mean softmax of the unshifted policy over every decision driven)``.
     """
     offset = torch.zeros(1) if shift is None else torch.as_tensor(shift, dtype=torch.float32)
-    total, count = torch.zeros(0, dtype=torch.float64), 0
+    total, count = 0.0, 0
 
     def act(obs) -> np.ndarray:
         nonlocal total, count
         with torch.no_grad():
             logits = policy(obs_tensor(obs))[0]
-        probs = torch.softmax(logits, 1).sum(0).double()
-        total = probs if count == 0 else total + probs
+        total = total + torch.softmax(logits, 1).sum(0).double()
         count += logits.shape[0]
         return (logits + offset).argmax(1).numpy()
 
@@ -120,6 +117,9 @@ def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[fl
     policy, _ = load_policy(checkpoint)
     env_id = meta["config"]["env_id"]
     env_kwargs = dict(meta["config"].get("env_kwargs") or {})
+    mode = env_kwargs.get("action_mode") or (env_kwargs.get("action") or {}).get("mode", "discrete")
+    if mode != "discrete":
+        raise ValueError(f"logit adjustment needs discrete actions; the run used action mode {mode!r}")
     if env_id == SUITE_ENV:
         env_kwargs["split"] = "train"
     flags = {}
