@@ -72,17 +72,17 @@ def main() -> None:
     loaded = [load_policy(path) for path in args.checkpoints]
     policies = [p for p, _ in loaded]
     env_kwargs = dict(loaded[0][1]["config"]["env_kwargs"])
-    rows = [(f"veto {args.veto:g}" if args.veto is not None else "ensemble", policies)]
+    rows = [(f"veto {args.veto:g}" if args.veto is not None else "ensemble", policies, args.veto)]
     if args.members:
-        rows += [(path, [p]) for path, p in zip(args.checkpoints, policies, strict=True)]
+        rows += [(path, [p], None) for path, p in zip(args.checkpoints, policies, strict=True)]
     if args.average:
         soup = copy.deepcopy(policies[0])
         states = [p.state_dict() for p in policies]
         soup.load_state_dict({k: sum(s[k].float() for s in states) / len(states) for k in states[0]})
-        rows.append(("weight average", [soup]))
-    for name, members in rows:
+        rows.append(("weight average", [soup], None))
+    for name, members, veto in rows:
         start = time.perf_counter()
-        rate = success(members, env_kwargs, args.episodes, args.veto if name.startswith("veto") else None)
+        rate = success(members, env_kwargs, args.episodes, veto)
         print(f"{name}: success {100 * rate:.1f} % ({time.perf_counter() - start:.0f} s)", flush=True)
 
 
