@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import obstacle_row, straight_world
-from visnav.algos.supervisor import (
+from visnav.deploy.supervisor import (
     DepthGeometry,
     SafetySupervisor,
     SupervisorConfig,

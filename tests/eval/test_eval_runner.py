@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from visnav.agents import nearest_discrete_action
-from visnav.algos.planner import PlannerAgent
+from visnav.planner import PlannerAgent
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import LEFT_15, RIGHT_15, read_jsonl, write_jsonl
 from visnav.eval.runner import evaluate, training_seed

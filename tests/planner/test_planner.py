@@ -10,22 +10,19 @@ from hypothesis import strategies as st
 
 import visnav  # noqa: F401
 from tests.conftest import obstacle_row, straight_world
-from visnav.algos.planner import (
-    BatchExpert,
+from visnav.eval.metrics import aggregate_metrics
+from visnav.eval.runner import evaluate
+from visnav.planner import (
+    BatchPlanner,
     ClassicalPlanner,
     LocalPlannerConfig,
     PlannerAgent,
     PlannerConfig,
-    _shift_plan,
-    action_costs_of,
-    candidate_sequences,
-    expert_action,
     is_deadlocked,
-    run_planner,
 )
-from visnav.algos.planning.maps import build_planning_map, descend, sample_grid
-from visnav.eval.metrics import aggregate_metrics
-from visnav.eval.runner import evaluate
+from visnav.planner.agent import run_planner
+from visnav.planner.maps import build_planning_map, descend, sample_grid
+from visnav.planner.search import _shift_plan, action_costs_of, candidate_sequences, expert_action
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.scenarios import ScenarioSpec, generate
@@ -121,7 +118,7 @@ def test_works_from_a_simulator_and_index_and_labels_a_vector_env():
     venv = gym.make_vec("VisNav-Curve-v0", num_envs=3, vectorization_mode="vector_entry_point", width=32, height=32)
     venv.reset(seed=5)
     sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
-    expert = BatchExpert()
+    expert = BatchPlanner()
     for _ in range(30):
         actions = expert.actions(sim)
         assert actions.shape == (3,) and actions.min() >= 0 and actions.max() <= 5

@@ -11,7 +11,7 @@ import torch
 
 from tests.eval.conftest import HANDMADE_ENV, handmade_checkpoint
 from visnav.agents import PolicyAgent, nearest_discrete_action
-from visnav.algos.planner import PlannerAgent
+from visnav.planner import PlannerAgent
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import read_jsonl
 from visnav.reproduce import stages as S

@@ -19,11 +19,11 @@ ALGORITHMS = {
     "dqn": "visnav.algos.dqn",
     "transformer-ppo": "visnav.algos.transformer_ppo",
 }
-PLANNER_MODULE = "visnav.algos.planner"
+PLANNER_MODULE = "visnav.planner.agent"
 
 
 def available_algorithms() -> list[str]:
-    """Names ``visnav train --algo`` accepts (``planner`` when :mod:`visnav.algos.planner` exists)."""
+    """Names ``visnav train --algo`` accepts (``planner`` when :mod:`visnav.planner.agent` exists)."""
     names = list(ALGORITHMS)
     if importlib.util.find_spec(PLANNER_MODULE) is not None:
         names.append("planner")

@@ -58,7 +58,7 @@ def _run(args: argparse.Namespace) -> None:
 
 def _planner_factory(args: argparse.Namespace):
     """The agent factory of ``--planner`` / ``--expert``: the planner with the ``--planner-set`` settings."""
-    from visnav.algos.planner import LocalPlannerConfig, PlannerAgent, PlannerConfig
+    from visnav.planner import LocalPlannerConfig, PlannerAgent, PlannerConfig
     from visnav.config import from_dict
 
     if args.planner_set and not (args.planner or args.expert):

@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
-from visnav.algos.planning.maps import UNREACHABLE, sample_cost, sample_grid
+from visnav.planner.maps import UNREACHABLE, sample_cost, sample_grid
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.geometry import point_obstacle_distance

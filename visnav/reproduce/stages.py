@@ -123,7 +123,7 @@ class _LazyKwargs(Mapping):
 
 def planner_factory(env: Any) -> Any:
     """The classical planner as an agent of ``env`` (it reports each decision's compute time, ``planning_time_s``)."""
-    from visnav.algos.planner import PlannerAgent
+    from visnav.planner import PlannerAgent
 
     return PlannerAgent(env)
 

@@ -1,186 +1,44 @@
-"""The classical planner: the paper's "traditional method" and the expert of imitation labels.
+"""The classical planner's decisions: a global cost-to-go path and a dynamic-window local search.
 
 It has privileged access to the simulator: the static map of the world and the current state
 of every moving agent. Two layers (SPEC §5):
 
 * **Global path** — a Dijkstra cost-to-go field from the goal over the robot-centre free space
   with a clearance-aware cost that prefers the robot's lane (the reference path) when it is
-  free (:mod:`visnav.algos.planning.maps`). It is the shortest-cost path from every pose at
-  once, so it is built once per world.
+  free (:mod:`visnav.planner.maps`). It is the shortest-cost path from every pose at once, so it
+  is built once per world.
 * **Local planner** — a dynamic-window search over the 6 discrete actions: every candidate
   sequence of actions is forward-simulated with the robot's wheel-lag/acceleration model and
   the agents' motion model (including their yielding to the robot), checked against the
-  collision rules and scored on the cost-to-go at its end (:mod:`visnav.algos.planning.rollout`).
+  collision rules and scored on the cost-to-go at its end (:mod:`visnav.planner.rollout`).
   The first action of the best sequence is the decision (receding horizon, 15 Hz).
 
 It works from a :class:`~visnav.envs.nav_env.VisNavEnv` (``env.unwrapped``) or from a
-:class:`~visnav.sim.simulator.BatchSimulator` plus an instance index (so a vector env can label
-all its instances), and measures its wall-clock planning time per decision.
+:class:`~visnav.sim.simulator.BatchSimulator` plus an instance index (so a vector env can be
+driven instance by instance), and measures its wall-clock planning time per decision.
 """
 
 from __future__ import annotations
 
-import csv
 import itertools
-import json
 import time
 import weakref
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from visnav.algos.planning import rollout as RO
-from visnav.algos.planning.maps import MapConfig, PlanningMap, build_planning_map, descend
-from visnav.algos.planning.rollout import COST_COLS, STATE_COLS, choose, evaluate_sequences
+from visnav.planner import rollout as RO
+from visnav.planner.config import MapConfig, PlannerConfig
+from visnav.planner.maps import PlanningMap, build_planning_map, descend
+from visnav.planner.rollout import STATE_COLS, choose, evaluate_sequences
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION, discrete_wheel_table
 from visnav.sim.simulator import BatchSimulator
 
 N_ACTIONS = 6
-
-
-@dataclass(frozen=True)
-class LocalPlannerConfig:
-    """Dynamic-window search over the discrete actions.
-
-    Attributes:
-        horizon_s: simulated look-ahead of every candidate, seconds.
-        first_steps: decision steps the first action of a candidate is held.
-        second_steps: the lengths (decision steps) tried for a candidate's second action.
-        creep_speed: below this speed (m/s) short repositioning candidates are added.
-        agent_reach: moving agents farther than this (metres), or farther than they and the
-            robot can close within the horizon, are ignored for the decision.
-        contact_margin: extra obstacle clearance over the robot radius counted as contact.
-        kerb_margin: extra kerb clearance over the robot radius counted as contact.
-        proximity_margin: extra distance over the sustained-proximity rule's 0.5 m.
-        proximity_time_margin: the sustained-proximity rule fires this much earlier.
-        collision_cost: cost of a predicted rule violation (scaled up to 2× when it is
-            immediate, so unavoidable violations are put off as long as possible).
-        success_bonus: reward (negative cost) for reaching the goal within the horizon.
-        soft_dynamic: moving-agent clearance below which a quadratic cost applies, metres.
-        dynamic_weight: weight of that cost per second.
-        soft_static: static-obstacle clearance below which a quadratic cost applies.
-        static_weight: weight of that cost per second.
-        soft_kerb: kerb clearance below which a quadratic cost applies.
-        kerb_weight: weight of that cost per second.
-        heading_weight: cost of ending a candidate heading away from the global path.
-        blocking_cost: cost of ending a candidate stopped in the yield zone of an agent in front
-            (the agent waits for the robot, which cannot reverse: a deadlock).
-        goal_margin: the goal counts as reached this much inside its radius.
-        trap_cost: cost of ending a candidate in a trap: a pose from which no escape
-            continuation (pure pursuit, or a hard turn then pursuit) keeps clear of kerbs and
-            static obstacles. The robot cannot reverse or turn in place (its minimum turn radius
-            is ≈ 0.6 m and both wheels accelerate alike from a stop), so a stop facing a kerb
-            steeply is for ever.
-        escape_s: how long every escape continuation is simulated, seconds.
-        escape_turns: ``(action, seconds)`` hard turns tried before pursuit in the escape
-            continuations (pure pursuit alone is tried first).
-        switch_cost: cost of changing the action from the previous decision (stability).
-        steer_cost: cost per 30° of steering of the first action.
-        warm_start: add the previous decision's plan, shifted by one step, to the candidates.
-            With ``switch_cost`` 0 and no warm start a decision depends on the current state only
-            (no hysteresis), which is what an imitation label should be.
-        continuation_temperature: how :attr:`ClassicalPlanner.last_action_costs` prices a first action
-            from the candidates that start with it: 0 = the cheapest (what the planner drives, since it
-            will go on with its own best continuation); > 0 = their soft minimum at this temperature
-            (cost units), ``m − T·log(mean(exp(−(c − m) / T)))``, the cost under a Boltzmann choice among
-            the continuations (a soft Bellman backup). It prices a first action that only an exact
-            follow-up rescues above one that many follow-ups keep safe, which is what an imitation label
-            for a learner that does not plan ahead should say. The planner's own decisions do not change.
-        agent_fov_deg: moving agents are considered only while some part of them lies within this
-            horizontal angle centred on the robot's heading (≥ 360 = all of them, the privileged planner).
-            The forward camera's 90° is what a reactive camera policy sees: with it the planner's
-            decisions depend only on agents the learner could see, for labels a camera policy can fit.
-            Occlusion is not modelled.
-        agent_motion: predict the moving agents along their tracks at their speeds (the privileged
-            planner). False: they are predicted to stand where they are (speed 0), which is all one
-            camera frame shows of them; a diagnostic of what a single-frame policy can know.
-    """
-
-    horizon_s: float = 2.67
-    first_steps: int = 2
-    second_steps: tuple[int, ...] = (4, 10)
-    creep_speed: float = 0.3
-    agent_reach: float = 14.0
-    contact_margin: float = 0.06
-    kerb_margin: float = 0.07
-    proximity_margin: float = 0.08
-    proximity_time_margin: float = 0.15
-    collision_cost: float = 1000.0
-    success_bonus: float = 500.0
-    soft_dynamic: float = 1.0
-    dynamic_weight: float = 20.0
-    soft_static: float = 0.75
-    static_weight: float = 20.0
-    soft_kerb: float = 0.45
-    kerb_weight: float = 20.0
-    heading_weight: float = 3.0
-    blocking_cost: float = 30.0
-    goal_margin: float = 0.05
-    trap_cost: float = 300.0
-    escape_s: float = 2.0
-    escape_turns: tuple[tuple[int, float], ...] = ((3, 0.4), (4, 0.4), (3, 0.8), (4, 0.8))
-    switch_cost: float = 0.05
-    steer_cost: float = 0.02
-    warm_start: bool = True
-    continuation_temperature: float = 0.0
-    agent_fov_deg: float = 360.0
-    agent_motion: bool = True
-
-    def __post_init__(self) -> None:
-        if not self.continuation_temperature >= 0.0:
-            raise ValueError(f"continuation_temperature must be >= 0, got {self.continuation_temperature}")
-        if not self.agent_fov_deg > 0.0:
-            raise ValueError(f"agent_fov_deg must be > 0, got {self.agent_fov_deg}")
-
-    def cost_vector(self) -> np.ndarray:
-        """The parameter vector of :func:`~visnav.algos.planning.rollout.evaluate_sequences`."""
-        p = np.zeros(COST_COLS)
-        p[RO.C_CONTACT_MARGIN] = self.contact_margin
-        p[RO.C_KERB_MARGIN] = self.kerb_margin
-        p[RO.C_PROX_MARGIN] = self.proximity_margin
-        p[RO.C_PROX_TIME_MARGIN] = self.proximity_time_margin
-        p[RO.C_COLLISION] = self.collision_cost
-        p[RO.C_SUCCESS] = self.success_bonus
-        p[RO.C_SOFT_DYN] = self.soft_dynamic
-        p[RO.C_W_DYN] = self.dynamic_weight
-        p[RO.C_SOFT_STATIC] = self.soft_static
-        p[RO.C_W_STATIC] = self.static_weight
-        p[RO.C_SOFT_KERB] = self.soft_kerb
-        p[RO.C_W_KERB] = self.kerb_weight
-        p[RO.C_W_HEADING] = self.heading_weight
-        p[RO.C_GOAL_MARGIN] = self.goal_margin
-        p[RO.C_BLOCKING] = self.blocking_cost
-        p[RO.C_TRAP] = self.trap_cost
-        return p
-
-    def escape_sequences(self, decision_hz: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(codes, steps)``, (E, 2) int64: the escape continuations of the recoverability check."""
-        total = max(2, int(round(self.escape_s * decision_hz)))
-        rows = [((RO.PURSUIT, RO.PURSUIT), (total, 0))]
-        for action, seconds in self.escape_turns:
-            k = min(max(1, int(round(seconds * decision_hz))), total - 1)
-            rows.append(((action, RO.PURSUIT), (k, total - k)))
-        return (np.array([r[0] for r in rows], dtype=np.int64), np.array([r[1] for r in rows], dtype=np.int64))
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    """Attributes:
-        map: cost model of the global cost-to-go field.
-        local: the local planner's search and costs.
-    """
-
-    map: MapConfig = field(default_factory=MapConfig)
-    local: LocalPlannerConfig = field(default_factory=LocalPlannerConfig)
-
-    def memoryless(self) -> PlannerConfig:
-        """The same planner without hysteresis (no switch cost, no warm-started plan)."""
-        return replace(self, local=replace(self.local, switch_cost=0.0, warm_start=False))
 
 
 @dataclass(frozen=True)
@@ -626,191 +484,3 @@ def expert_action(env: Any) -> int:
         planner = hit[1]
     return planner.act(sim, 0)
 
-
-class BatchExpert:
-    """Expert labels for every instance of a batched simulator (e.g. ``vector_env.sim``).
-
-    Args:
-        config: planner parameters shared by the per-instance planners.
-    """
-
-    n_actions = N_ACTIONS
-    """Width of :meth:`action_costs` (the discrete actions)."""
-
-    def __init__(self, config: PlannerConfig | None = None) -> None:
-        self.config = config
-        self._planners: list[ClassicalPlanner] = []
-
-    def actions(self, sim: BatchSimulator, mask: np.ndarray | None = None) -> np.ndarray:
-        """(N,) int64 planner actions (−1 where ``mask`` is false)."""
-        while len(self._planners) < sim.n:
-            planner = ClassicalPlanner(self.config)
-            planner.reset(sim, len(self._planners))
-            self._planners.append(planner)
-        out = np.full(sim.n, -1, dtype=np.int64)
-        for i in range(sim.n):
-            if mask is None or mask[i]:
-                out[i] = self._planners[i].act(sim, i)
-        return out
-
-    def action_costs(self) -> np.ndarray:
-        """(N, 6) every instance's :attr:`ClassicalPlanner.last_action_costs` of its last decision."""
-        return np.stack([p.last_action_costs for p in self._planners])
-
-    @property
-    def planners(self) -> list[ClassicalPlanner]:
-        """The per-instance planners (instance i's is ``planners[i]``)."""
-        return self._planners
-
-
-def is_deadlocked(target: Any, index: int = 0) -> bool:
-    """True when the robot stands still in the yield zone of a moving agent ahead of it
-    (anywhere in its forward half-plane).
-
-    Agents wait for a robot standing just ahead of them (see
-    :func:`visnav.sim.kernels.update_agents`) and the robot has no reverse gear, so in this
-    state neither ever moves again: an episode that times out like this was lost to the
-    scenario (a generator problem, see ``docs/planner.md``), not to a planning error.
-    """
-    sim, i = _simulator_of(target, index)
-    robot = sim.robot[i]
-    if abs(robot[K.R_VL] + robot[K.R_VR]) > 0.2:
-        return False
-    wb = sim.worlds
-    n = int(wb.obs_n[i])
-    moving = (wb.dynamics[i, :n, W.DYN_MODE] != W.MODE_STATIC) & (wb.obstacles[i, :n, W.OBS_COLLIDES] != 0)
-    agents = np.ascontiguousarray(wb.obstacles[i, :n][moving])
-    return RO.blocked_agents(agents, len(agents), robot[K.R_X], robot[K.R_Y], robot[K.R_YAW], sim.phys,
-                             0.0) > 0
-
-
-class PlannerAgent:
-    """The classical planner behind the agent interface of SPEC §8 (``reset``, ``act``).
-
-    It is privileged, so it is bound to the env whose simulator it reads; ``obs`` is ignored.
-
-    Args:
-        env: the env the agent drives (any wrapper of a :class:`VisNavEnv`).
-        config: planner parameters.
-
-    Attributes:
-        planning_time_s: compute time of the last ``act``'s decision, wall-clock seconds (the
-            planner's ``planning_time``; building a world's planning map is not part of it); NaN
-            before the first ``act``. The evaluation runner records it as ``planning_latency_s``.
-    """
-
-    def __init__(self, env: Any, config: PlannerConfig | None = None) -> None:
-        self.env = env
-        self.planner = ClassicalPlanner(config)
-        self.planning_time_s = float("nan")
-
-    def reset(self) -> None:
-        """Call at episode start, after ``env.reset()``."""
-        self.planner.reset(self.env)
-
-    def act(self, obs: Any = None, deterministic: bool = True) -> int:
-        """The planner's action for the env's current state."""
-        del obs, deterministic
-        action = self.planner.act(self.env)
-        self.planning_time_s = float(self.planner.planning_time)
-        return action
-
-
-def run_planner(env_id: str, episodes: int, seed: int, out: Path | str | None = None,
-                config: PlannerConfig | None = None, **env_kwargs: Any) -> dict[str, Any]:
-    """Drive ``episodes`` episodes of ``env_id`` with the planner (no learning).
-
-    Episode ``k`` uses ``env.reset(seed=seed + k)``. With ``out`` set, writes
-    ``out/episodes.csv`` (one row per episode), ``out/summary.json`` and ``out/config.json``.
-
-    Returns:
-        ``success_rate`` and ``collision_rate`` (fractions), ``timeout_rate``,
-        ``deadlock_rate`` (timeouts standing in a waiting agent's way, see
-        :func:`is_deadlocked`), ``failed_seeds``, ``episodes``,
-        planning time median/p95/max in ms, ``map_time_ms_median`` and the per-episode records.
-    """
-    import gymnasium as gym
-
-    import visnav  # noqa: F401  (registers the env IDs)
-
-    env_kwargs.setdefault("width", 32)
-    env_kwargs.setdefault("height", 32)
-    env = gym.make(env_id, **env_kwargs)
-    agent = PlannerAgent(env, config)
-    records: list[dict[str, Any]] = []
-    map_times: list[float] = []
-    try:
-        for k in range(episodes):
-            records.append(_run_episode(env, agent, seed + k))
-            map_times.append(agent.planner.map_time)
-    finally:
-        env.close()
-    summary = _summarise(env_id, seed, records, agent.planner.planning_times, map_times)
-    if out is not None:
-        _write_run(Path(out), summary, records, agent.planner.config, env_kwargs)
-    summary["records"] = records
-    return summary
-
-
-def _run_episode(env: Any, agent: PlannerAgent, seed: int) -> dict[str, Any]:
-    _, info = env.reset(seed=seed)
-    agent.reset()
-    start = len(agent.planner.planning_times)
-    steps = 0
-    while True:
-        _, _, terminated, truncated, info = env.step(agent.act())
-        steps += 1
-        if terminated or truncated:
-            break
-    times = agent.planner.planning_times[start:]
-    scenario = env.unwrapped.scenario_info()
-    return {
-        "seed": seed, "scenario_seed": scenario.get("seed"), "success": bool(info["success"]),
-        "collision": bool(info["collision"]), "collision_kind": info["collision_kind"],
-        "timeout": bool(info["timeout"]), "deadlock": bool(info["timeout"]) and is_deadlocked(env),
-        "steps": steps, "sim_time": info["sim_time"],
-        "route_completion": info["route_completion"], "planning_time_ms_median": float(np.median(times) * 1e3),
-    }
-
-
-def _summarise(env_id: str, seed: int, records: list[dict[str, Any]], times: list[float],
-               map_times: list[float]) -> dict[str, Any]:
-    n = max(1, len(records))
-    return {
-        "env_id": env_id, "seed": seed, "episodes": len(records),
-        "success_rate": sum(r["success"] for r in records) / n,
-        "collision_rate": sum(r["collision"] for r in records) / n,
-        "timeout_rate": sum(r["timeout"] for r in records) / n,
-        "deadlock_rate": sum(r["deadlock"] for r in records) / n,
-        "failed_seeds": [r["seed"] for r in records if not r["success"]],
-        **planning_time_stats(times),
-        "map_time_ms_median": float(np.median(map_times) * 1e3) if map_times else float("nan"),
-    }
-
-
-def _write_run(out: Path, summary: dict[str, Any], records: list[dict[str, Any]], config: PlannerConfig,
-               env_kwargs: dict[str, Any]) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    with (out / "episodes.csv").open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(records[0]) if records else ["seed"])
-        writer.writeheader()
-        writer.writerows(records)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out / "config.json").write_text(json.dumps({"planner": asdict(config), "env_kwargs": env_kwargs},
-                                                indent=2, default=str))
-
-
-def train_planner(cfg: Any, run: Any) -> dict[str, Any]:
-    """``visnav train --algo planner``: nothing to learn; drives ``cfg.eval_episodes`` episodes
-    of ``cfg.env_id`` from ``cfg.eval_seed`` on (held-out scenes, as a learner's evaluation)
-    and writes the per-episode CSV and summary into the run folder.
-
-    Args:
-        cfg: the run's :class:`visnav.algos.config.CommonConfig`.
-        run: the run (its folder receives ``episodes.csv``, ``summary.json``, ``config.json``).
-    """
-    summary = run_planner(cfg.env_id, cfg.eval_episodes, cfg.eval_seed, out=run.out, **dict(cfg.env_kwargs))
-    summary.pop("records", None)
-    return {"step": 0, "eval": {"success_rate": summary["success_rate"], "collision_rate": summary["collision_rate"]},
-            "planning_time_ms_median": summary["planning_time_ms_median"],
-            "planning_time_ms_p95": summary["planning_time_ms_p95"]}

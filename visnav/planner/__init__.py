@@ -1,0 +1,22 @@
+"""The classical planner: the paper's privileged "traditional method" (SPEC §5).
+
+It reads the simulator's map and moving agents, plans a global cost-to-go path and picks each
+discrete action by a dynamic-window search over forward-simulated action sequences. It learns
+nothing; ``visnav evaluate --planner`` runs it as an agent.
+"""
+
+from visnav.planner.agent import PlannerAgent, is_deadlocked
+from visnav.planner.batch import BatchPlanner
+from visnav.planner.config import LocalPlannerConfig, MapConfig, PlannerConfig
+from visnav.planner.search import ClassicalPlanner, planning_time_stats
+
+__all__ = [
+    "BatchPlanner",
+    "ClassicalPlanner",
+    "LocalPlannerConfig",
+    "MapConfig",
+    "PlannerAgent",
+    "PlannerConfig",
+    "is_deadlocked",
+    "planning_time_stats",
+]
