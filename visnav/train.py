@@ -15,11 +15,8 @@ and ``checkpoints/``.
 from __future__ import annotations
 
 import importlib
-import inspect
 import json
-import platform
 import random
-import subprocess
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -29,18 +26,16 @@ import torch
 import yaml
 
 from visnav.algos import ALGORITHMS, available_algorithms
-from visnav.algos import PLANNER_MODULE as _PLANNER
 from visnav.algos.checkpoint import latest_checkpoint
 from visnav.algos.config import CommonConfig
 from visnav.config import ConfigError, from_dict, load_yaml, to_dict
+from visnav.util import versions
 
 
 def config_class(algo: str) -> type[CommonConfig]:
     """The config dataclass of ``algo``."""
     if algo not in available_algorithms():
         raise ConfigError(f"algo: {algo!r} is not one of {', '.join(available_algorithms())}")
-    if algo == "planner":
-        return getattr(importlib.import_module(_PLANNER), "Config", CommonConfig)
     return importlib.import_module(ALGORITHMS[algo]).Config
 
 
@@ -66,27 +61,6 @@ def resolve_config(algo: str, *layers: Mapping[str, Any] | None) -> CommonConfig
             merged = _merge(merged, layer)
     merged.pop("algo", None)
     return from_dict(config_class(algo), merged)
-
-
-def versions() -> dict[str, Any]:
-    """Versions of Python and the main libraries, and visnav's git commit when available."""
-    import gymnasium
-    import stable_baselines3
-
-    import visnav
-
-    out: dict[str, Any] = {"python": platform.python_version(), "platform": platform.platform(),
-                           "torch": torch.__version__, "gymnasium": gymnasium.__version__,
-                           "stable_baselines3": stable_baselines3.__version__, "numpy": np.__version__,
-                           "visnav": getattr(visnav, "__version__", "unknown"), "git_commit": None}
-    try:
-        res = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(visnav.__file__).parent, capture_output=True,
-                             text=True, timeout=5, check=False)
-        if res.returncode == 0:
-            out["git_commit"] = res.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return out
 
 
 def default_config_yaml(algo: str, header: str = "") -> str:
@@ -153,13 +127,7 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
     seed_everything(cfg.seed)
     run = Run(algo, cfg, out, resume=resume)
     try:
-        if algo == "planner":
-            fn = getattr(importlib.import_module(_PLANNER), "train_planner", None)
-            if fn is None:
-                raise ConfigError(f"algo: {_PLANNER} has no train_planner(cfg) yet")
-            result = fn(cfg, run) if len(inspect.signature(fn).parameters) > 1 else fn(cfg)
-        else:
-            result = importlib.import_module(ALGORITHMS[algo]).train(cfg, run)
+        result = importlib.import_module(ALGORITHMS[algo]).train(cfg, run)
     finally:
         run.close()
     summary = {"algo": algo, "out": str(out), "resumed_from": run.start_step if run.restored else None,

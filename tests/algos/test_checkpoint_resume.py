@@ -57,10 +57,10 @@ def test_keeps_newest_and_interrupted_write_leaves_no_checkpoint(tmp_path, monke
             raise KeyboardInterrupt  # killed between the tensor file and its sidecar
         real_replace(src, dst)
 
-    monkeypatch.setattr(ck.os, "replace", crash_on_json)
+    monkeypatch.setattr(os, "replace", crash_on_json)
     with pytest.raises(KeyboardInterrupt):
         save_checkpoint(tmp_path, 5, {"w": torch.zeros(2)}, {}, keep=2)
-    monkeypatch.setattr(ck.os, "replace", real_replace)
+    monkeypatch.setattr(os, "replace", real_replace)
     assert list_checkpoints(tmp_path)[-1].name == "step_000000004.json"  # step 5 never became a checkpoint
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
     assert torch.equal(load_checkpoint(tmp_path)[0]["w"], torch.full((2,), 4.0))

@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import random
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -27,26 +25,14 @@ from safetensors import SafetensorError
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
+from visnav.util import atomic_write_bytes
+
 FORMAT = "visnav-checkpoint/1"
 _NAME = re.compile(r"^step_(\d+)\.json$")
 
 
 class CheckpointError(ValueError):
     """A checkpoint is missing, truncated, corrupt or does not fit the run (one-line message)."""
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def save_checkpoint(directory: str | Path, step: int, tensors: dict[str, torch.Tensor], meta: dict[str, Any],
@@ -68,10 +54,10 @@ def save_checkpoint(directory: str | Path, step: int, tensors: dict[str, torch.T
     blob = st_save({k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()})
     stem = f"step_{step:09d}"
     tensor_path = directory / f"{stem}.safetensors"
-    _atomic_write(tensor_path, blob)
+    atomic_write_bytes(tensor_path, blob)
     sidecar = {"format": FORMAT, "step": int(step), "tensors_file": tensor_path.name,
                "tensors_bytes": len(blob), "tensors_sha256": hashlib.sha256(blob).hexdigest(), **meta}
-    _atomic_write(directory / f"{stem}.json", json.dumps(sidecar, indent=1, default=_json_default).encode())
+    atomic_write_bytes(directory / f"{stem}.json", json.dumps(sidecar, indent=1, default=_json_default).encode())
     for old in list_checkpoints(directory)[:-keep]:
         for suffix in (".json", ".safetensors"):
             old.with_suffix(suffix).unlink(missing_ok=True)

@@ -11,8 +11,10 @@ import pandas as pd
 
 from visnav.reproduce import paper_figures as P
 from visnav.reproduce.presets import VARIANTS, Preset
+from visnav.reproduce.resources import machine
 from visnav.reproduce.tables import TITLES
 from visnav.sim.suite import SUITE_NAMES
+from visnav.util import atomic_write_text, versions
 
 FIGURE_CAPTIONS = {
     "fig8": "Fig 8 — decision accuracy and macro recall against the planner's labels over training",
@@ -90,10 +92,6 @@ def _notes(name: str, tables: Mapping[str, pd.DataFrame]) -> list[str]:
 def write_report(out: str | Path, preset: Preset, tables: Mapping[str, pd.DataFrame],
                  resources: Mapping[str, Any] | None, seconds: Mapping[str, float]) -> Path:
     """Writes ``out/report.md`` (atomically) from the tables and figures already in ``out``."""
-    from visnav.reproduce.resources import machine
-    from visnav.reproduce.stages import atomic_write_text
-    from visnav.train import versions
-
     out = Path(out)
     mach = (resources or {}).get("machine") or machine()
     ver = versions()
