@@ -1,4 +1,4 @@
-"""Agents that act on one raw observation as the env returns it (SPEC §8 ``load_agent``)."""
+"""Agents that act on one raw observation as the env returns it (``load_agent``)."""
 
 from __future__ import annotations
 

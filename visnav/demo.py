@@ -1,7 +1,7 @@
 """The main job (``make run`` = ``visnav demo``): the shipped policy, the planner, a short training, a report.
 
 1. Evaluate the pretrained policy (``visnav.load_agent("pretrained")``) and the classical planner on
-   the out-of-distribution test split of the ``sim`` suite (every metric of SPEC §6, per-episode JSONL).
+   the out-of-distribution test split of the ``sim`` suite (every metric of docs/metrics.md, per-episode JSONL).
 2. Train ``improved-reinforce`` briefly with the pretrained recipe (``configs/pretrained.yaml``, a
    shorter budget) to show its learning curve: test-split success against steps and wall-clock.
 3. Write ``report.md`` with the comparison table (Markdown + CSV), the learning-curve PNG and an

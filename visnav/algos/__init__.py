@@ -1,4 +1,4 @@
-"""Learning algorithms: the paper's improved REINFORCE, classic REINFORCE and SB3 baselines (SPEC §5).
+"""Learning algorithms: the paper's improved REINFORCE, classic REINFORCE and SB3 baselines.
 
 Each algorithm is one module with a ``Config`` dataclass and ``train(cfg, run)``; train them with
 :func:`visnav.train.train` or ``visnav train --algo NAME``. This package's ``__init__`` stays free of

@@ -1,4 +1,4 @@
-"""``visnav bench env``: single-process environment throughput (SPEC §7).
+"""``visnav bench env``: single-process environment throughput.
 
 Two figures per resolution and scene (sunny dense, then heavy rain with every sensor noise on),
 on ``VisNav-Dense-v0`` with uniformly random actions and one process on one core:

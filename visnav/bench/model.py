@@ -1,4 +1,4 @@
-"""``visnav bench model``: size, FLOPs, latency and memory of the policy networks (SPEC §7, Table 9).
+"""``visnav bench model``: size, FLOPs, latency and memory of the policy networks (the paper's Table 9).
 
 For every encoder (as a whole actor-critic policy: encoder + 264-d fusion + actor + critic) at
 64×64 and 128×128, plus the pruned ``res_attn_lite`` (ratio 0.5, the deployable model):

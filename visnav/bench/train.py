@@ -1,4 +1,4 @@
-"""``visnav bench train``: training env-steps/s of improved-reinforce vs SB3 A2C and PPO (SPEC §7).
+"""``visnav bench train``: training env-steps/s of improved-reinforce vs SB3 A2C and PPO.
 
 All learners train on the same env in one run: ``VisNav-Straight-v0`` at 64×64 RGB-D through the
 native batched vector env (SB3 drives it through :class:`visnav.algos.sb3_base.SB3VecEnv`), torch
@@ -7,7 +7,7 @@ on 1 thread (the training default; see ``CommonConfig.torch_threads``).
 * improved-reinforce: its default config (``paper_cnn``, 16 envs, ``n_steps`` 5).
 * SB3 A2C and PPO, ``MultiInputPolicy`` with SB3's defaults, including one env (what
   ``A2C("MultiInputPolicy", env)`` gives): ``CombinedExtractor`` (a NatureCNN per image key);
-  A2C RMSprop 7e-4, ``n_steps`` 5; PPO ``n_steps`` 2048, 10 epochs of minibatch 64. The SPEC §7
+  A2C RMSprop 7e-4, ``n_steps`` 5; PPO ``n_steps`` 2048, 10 epochs of minibatch 64. The throughput
   targets (≥ 10× PPO, ≥ 3× A2C) are ratios to these.
 * For reference also SB3 A2C on the same 16 envs (batched inference, a stricter comparison).
 

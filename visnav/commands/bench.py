@@ -1,4 +1,4 @@
-"""``visnav bench env|model|train``: performance figures (SPEC §7)."""
+"""``visnav bench env|model|train``: performance figures."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def _run(args: argparse.Namespace) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="measure performance (SPEC §7)",
+    p = sub.add_parser("bench", help="measure performance",
                        description="Measure throughput and latency; figures go into docs/benchmarks.md.")
     p.add_argument("what", choices=["env", "model", "train"],
                    help="env: simulator steps/s; model: policy size, FLOPs, latency, memory; "

@@ -1,4 +1,4 @@
-"""``visnav evaluate``: a trained checkpoint or the classical planner over a suite (SPEC §6, §8)."""
+"""``visnav evaluate``: a trained checkpoint or the classical planner over a suite."""
 
 from __future__ import annotations
 
@@ -85,7 +85,7 @@ def _decision(args: argparse.Namespace):
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("evaluate", help="evaluate a checkpoint or the planner on a suite",
                        description="Run a trained checkpoint (deterministic, by its decision rule) or the classical "
-                                   "planner over the instances of a named suite and print the SPEC §6 metrics.")
+                                   "planner over the instances of a named suite and print its metrics.")
     add_policy_source(p, "checkpoint file or run folder of any visnav train algorithm", planner=True)
     p.add_argument("--suite", required=True,
                    help="sim, extreme, robustness or urban, or one group of it as SUITE/GROUP (e.g. "

@@ -1,4 +1,4 @@
-"""``visnav reproduce``: the paper's experiments end to end on the embedded simulator (SPEC §8).
+"""``visnav reproduce``: the paper's experiments end to end on the embedded simulator.
 
     visnav reproduce --preset smoke --out runs/repro_smoke
     visnav reproduce --preset quick --out runs/repro_quick --seeds 0,1,2

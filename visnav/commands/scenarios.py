@@ -1,4 +1,4 @@
-"""``visnav scenarios list|show``: the scenario suite (SPEC §3, §8)."""
+"""``visnav scenarios list|show``: the scenario suite."""
 
 from __future__ import annotations
 
@@ -47,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="The versioned scenario suite: 1,000 instances (train/test 800/200, out of "
                                    "distribution) and the named evaluation suites.")
     verbs = p.add_subparsers(dest="scenarios_verb", required=True, parser_class=type(p))
-    ls = verbs.add_parser("list", help="list instances", description="List suite instances (SPEC §8 fields).")
+    ls = verbs.add_parser("list", help="list instances", description="List suite instances, one row each.")
     ls.add_argument("--json", action="store_true", help="print a JSON list of objects instead of a table")
     ls.add_argument("--suite", default="train_test",
                     help="train_test (the 1,000-instance suite) or a named suite: sim, extreme, robustness, urban")

@@ -1,4 +1,4 @@
-"""``visnav train``: train a policy (SPEC §8).
+"""``visnav train``: train a policy.
 
     visnav train --algo improved-reinforce --env VisNav-Straight-v0 --steps 200000 --seed 0 --out runs/ir
     visnav train --algo ppo --env CartPole-v1 --steps 100000 --out runs/ppo --set env_kwargs={}

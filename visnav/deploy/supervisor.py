@@ -1,4 +1,4 @@
-"""Runtime safety supervisor (SPEC §5 "Fault handling"): wraps any agent with ``act(obs, deterministic)``.
+"""Runtime safety supervisor (fault handling): wraps any agent with ``act(obs, deterministic)``.
 
 Every decision it inspects the raw observation the agent gets:
 

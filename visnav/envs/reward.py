@@ -31,7 +31,7 @@ class RewardConfig:
         speed_high_penalty: per-step penalty above ``speed_high``.
         speed_low: m/s.
         speed_high: m/s.
-        progress_scaled: pay positive per-step terms in proportion to new progress (SPEC §2).
+        progress_scaled: pay positive per-step terms in proportion to new progress.
         gamma: discount factor used by learners and by the value metrics.
     """
 

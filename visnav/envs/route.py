@@ -6,7 +6,7 @@ along it from the robot's projection, as ``(forward, left)`` offsets in the robo
 ``ROUTE_SCALE_M`` (clipped to ±``STATE_CLIP``, like ``state``). It is the "target waypoints" input
 of route-following driving agents (the CARLA Leaderboard, for one, gives agents their route): a
 memoryless policy cannot otherwise tell a curve that starts in two metres from a straight road
-before it drifts. Off by default (SPEC §2); ask for it with
+before it drifts. Off by default (not in the paper's observation); ask for it with
 ``observation_keys=("rgb", "depth", "state", "route")``.
 """
 

@@ -1,4 +1,4 @@
-"""Navigation metrics of SPEC §6, computed from recorded :class:`EpisodeTrace` objects.
+"""Navigation metrics, computed from recorded :class:`EpisodeTrace` objects.
 
 Each metric has a small function on plain arrays (easy to test on hand-built trajectories),
 an entry in :func:`episode_metrics` (one episode) and in :func:`aggregate_metrics` (a list of
@@ -84,7 +84,7 @@ AGGREGATE_KEYS: tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class MetricConfig:
-    """Thresholds and constants of the metrics (defaults follow SPEC §6).
+    """Thresholds and constants of the metrics (the defaults are docs/metrics.md's).
 
     Attributes:
         deviation_threshold_m: |CTE| above which a step counts as a path deviation.

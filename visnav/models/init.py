@@ -1,4 +1,4 @@
-"""Weight initialisation schemes (SPEC §4: He-normal actor, Xavier-normal critic, biases 0.1)."""
+"""Weight initialisation schemes (He-normal actor, Xavier-normal critic, biases 0.1)."""
 
 from __future__ import annotations
 

@@ -177,7 +177,7 @@ def build_policy(
 def visnav_observation_space(
     height: int = 64, width: int = 64, state_dim: int = 8, preprocessed: bool = True
 ) -> spaces.Dict:
-    """The visnav observation space (SPEC §2), raw (uint8) or after preprocessing (float [0, 1])."""
+    """The visnav observation space, raw (uint8) or after preprocessing (float [0, 1])."""
     import numpy as np
 
     if preprocessed:

@@ -1,4 +1,4 @@
-"""The classical planner: the paper's privileged "traditional method" (SPEC §5).
+"""The classical planner: the paper's privileged "traditional method".
 
 It reads the simulator's map and moving agents, plans a global cost-to-go path and picks each
 discrete action by a dynamic-window search over forward-simulated action sequences. It learns

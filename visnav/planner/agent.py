@@ -39,7 +39,7 @@ def is_deadlocked(target: Any, index: int = 0) -> bool:
 
 
 class PlannerAgent:
-    """The classical planner behind the agent interface of SPEC §8 (``reset``, ``act``).
+    """The classical planner behind the common agent interface (``reset``, ``act``).
 
     It is privileged, so it is bound to the env whose simulator it reads; ``obs`` is ignored.
 

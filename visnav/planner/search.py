@@ -1,7 +1,7 @@
 """The classical planner's decisions: a global cost-to-go path and a dynamic-window local search.
 
 It has privileged access to the simulator: the static map of the world and the current state
-of every moving agent. Two layers (SPEC §5):
+of every moving agent. Two layers:
 
 * **Global path** — a Dijkstra cost-to-go field from the goal over the robot-centre free space
   with a clearance-aware cost that prefers the robot's lane (the reference path) when it is

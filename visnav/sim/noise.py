@@ -1,4 +1,4 @@
-"""Sensor-noise models for the simulated RGB-D camera (SPEC §1, "Sensor noise").
+"""Sensor-noise models for the simulated RGB-D camera (Gaussian, salt-and-pepper, depth).
 
 Three independently switchable models, all off by default (:class:`NoiseConfig`):
 
@@ -10,7 +10,7 @@ Three independently switchable models, all off by default (:class:`NoiseConfig`)
   half of the hits pepper (0), half salt (255). A hit pixel is set in all channels at once.
 * **Depth noise** — :func:`add_depth_noise` (float metres) and :func:`add_depth_noise_u8`
   (the uint8 observation encoding ``round(255·min(d, range)/range)``). Gaussian with
-  ``σ(z) = σ_range · z / z_max`` (``σ_range`` = 0.3 m in the SPEC); pixels with no return
+  ``σ(z) = σ_range · z / z_max`` (``σ_range`` = 0.3 m by default); pixels with no return
   (at/beyond range) stay at range.
 
 :func:`apply_noise` is the single entry point the environment calls once per camera frame.
@@ -57,7 +57,7 @@ __all__ = [
 ]
 
 DEFAULT_DEPTH_SIGMA_AT_RANGE = 0.3
-"""SPEC value of the depth-noise σ at the camera range, in metres: ``σ(z) = 0.3 m · z / z_max``."""
+"""Standard value of the depth-noise σ at the camera range, in metres: ``σ(z) = 0.3 m · z / z_max``."""
 
 _QUANTILE_BITS = 16
 _UINT64_MASK = (1 << 64) - 1
@@ -96,7 +96,7 @@ class NoiseConfig:
             0.5 is MATLAB's ``imnoise`` convention.
         depth_sigma_at_range: depth-noise standard deviation in metres at the camera range
             ``z_max``; σ grows linearly from 0 at the camera, ``σ(z) = depth_sigma_at_range·z/z_max``.
-            ``None`` = off; the SPEC value is :data:`DEFAULT_DEPTH_SIGMA_AT_RANGE` (0.3 m).
+            ``None`` = off; the standard value is :data:`DEFAULT_DEPTH_SIGMA_AT_RANGE` (0.3 m).
 
     Raises:
         ValueError: a field is not a number or outside its range; the message names the field.
@@ -394,7 +394,7 @@ def add_depth_noise(
     Args:
         depth_m: float32 or float64 depth in metres, any shape (e.g. ``(H, W)`` or ``(N, H, W)``).
         rng: the source of randomness; advanced by one 64-bit draw.
-        sigma_at_range: σ in metres at ``depth_range`` (SPEC: 0.3 m).
+        sigma_at_range: σ in metres at ``depth_range`` (standard: 0.3 m).
         depth_range: camera range ``z_max`` in metres.
         out: optional preallocated result (same shape and dtype, C-contiguous); may be ``depth_m``.
 
@@ -434,7 +434,7 @@ def add_depth_noise_u8(
     Args:
         depth_u8: uint8 depth codes, any shape (typically ``(1, H, W)`` or ``(N, 1, H, W)``).
         rng: the source of randomness; advanced by one 64-bit draw.
-        sigma_at_range: σ in metres at ``depth_range`` (SPEC: 0.3 m).
+        sigma_at_range: σ in metres at ``depth_range`` (standard: 0.3 m).
         depth_range: camera range ``z_max`` in metres.
         out: optional preallocated result (same shape, uint8, C-contiguous); may be ``depth_u8``.
 

@@ -11,7 +11,7 @@ from visnav.sim import kernels as K
 
 @dataclass(frozen=True)
 class RobotConfig:
-    """Differential-drive robot (SPEC §1).
+    """Differential-drive robot.
 
     Attributes:
         radius: footprint radius in metres (collision when centre-to-surface clearance ≤ it).

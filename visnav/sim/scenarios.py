@@ -28,7 +28,7 @@ SIDEWALK_WIDTH = 1.6
 LINE_WIDTH = 0.08
 TUNNEL_WALL_GAP = 0.35  # wall face distance outside the kerb
 CEILING_HEIGHT = 2.4
-MIN_GAP = 1.2  # passable gap every dense scene keeps (SPEC §1)
+MIN_GAP = 1.2  # passable gap (m) every dense scene keeps
 
 
 @dataclass(frozen=True)

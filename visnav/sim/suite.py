@@ -1,4 +1,4 @@
-"""The scenario suite (SPEC §3): 1,000 main instances with an out-of-distribution train/test
+"""The scenario suite: 1,000 main instances with an out-of-distribution train/test
 split, and the named evaluation suites ``sim``, ``extreme``, ``robustness`` and ``urban``.
 
 Every instance is a seed plus the parameters of a :class:`~visnav.sim.scenarios.ScenarioSpec`
@@ -653,7 +653,7 @@ def select_instances(selector: str, split: str) -> list[SuiteInstance]:
 
 
 def suite_rows(name: str = "train_test") -> list[dict[str, Any]]:
-    """One flat dict per instance (SPEC §8 fields ``id, split, layout_kind, layout, obstacle_type,
+    """One flat dict per instance (fields ``id, split, layout_kind, layout, obstacle_type,
     lighting, weather, n_dynamic, seed`` plus ``suite, group, route_length, curve_radius, s_bend,
     n_static, tunnel, env_kwargs, base_id``); no world is generated."""
     return [s.row() for s in load_suite(name)]

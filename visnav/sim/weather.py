@@ -3,7 +3,7 @@
 Fog (Koschmieder), rain darkening, wet-road reflectance and the lighting model live in the
 renderer (:mod:`visnav.sim.kernels`, :mod:`visnav.sim.conditions`); this module adds what a
 per-pixel renderer does not: rain streaks in front of the camera and the degradation of the depth
-channel by rain (SPEC §1: weather must degrade depth too). See ``docs/weather.md``.
+channel by rain (weather degrades depth too, not only colour). See ``docs/weather.md``.
 
 With ``r = precipitation / 100`` (CARLA's 0–100 scale):
 
