@@ -1,9 +1,9 @@
 # The recipe of the shipped pretrained policy (visnav/assets/pretrained, see its MODEL_CARD.md):
 #   visnav train --algo improved-reinforce --config configs/pretrained.yaml --seed 1 --out runs/pretrained_s1
 # improved-reinforce on the scenario suite's training split (800 instances, out of distribution to the test
-# split), with a planner-labelled DAgger warm start (imitation_*) and then the paper's actor-critic update
-# anchored by a replayed imitation term; replayed states get photometric jitter.
-# Deviations from the paper are listed in docs/training.md.
+# split): a planner-labelled DAgger warm start (imitation_*: the learner drives, the planner labels soft
+# targets, replayed states get photometric jitter), then the paper's actor-critic update with an imitation
+# anchor. Deviations from the paper are listed in docs/training.md.
 env_id: VisNav-Suite-v0
 # 64x64 RGB-D + state, plus the route look-ahead points (visnav.envs.route)
 env_kwargs: {split: train, observation_keys: [rgb, depth, state, route]}
@@ -17,13 +17,10 @@ reward_scale: 0.01
 imitation_steps: 450000
 # soft targets: softmax of minus the planner's per-action costs at temperature 0.15 (cost units)
 imitation_temperature: 0.15
-# DAgger β = 0: the learner drives every decision of the warm start and the planner only labels, so the
-# labelled states are the learner's own (0.5 until session 8; docs/training.md)
-expert_mix_start: 0.0
 imitation_updates: 4
 imitation_batch_size: 128
 imitation_buffer: 100000
-finetune_imitation_coef: 1.0
+imitation_anchor_coef: 1.0
 # photometric jitter of every replayed imitation minibatch: brightness exp(U(-0.6, 0.6)), contrast and
 # colour balance per sample, and 15 % of its colour images replaced by flat grey (RAD-style augmentation)
 imitation_augment: 0.6

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -9,13 +10,23 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from visnav.algos.checkpoint import CheckpointError, module_state, module_tensors, optimizer_from, optimizer_state
+from visnav.algos.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    module_state,
+    module_tensors,
+    optimizer_from,
+    optimizer_state,
+)
 from visnav.algos.checkpoint import restore_rng as _restore_rng
-from visnav.algos.envs import as_dict_obs
-from visnav.algos.evaluation import ActFn
+from visnav.algos.envs import as_dict_obs, make_vector_env
 from visnav.config import ConfigError
 from visnav.envs.decision import DecisionRule
 from visnav.models import ActorCritic, build_policy
+from visnav.models.pruning import load_pruned_state_dict
+
+ActFn = Callable[[Any], np.ndarray]
+"""A deterministic batched policy: batched observation → batched env commands."""
 
 
 def obs_tensor(obs: Any) -> dict[str, torch.Tensor]:
@@ -104,10 +115,6 @@ def load_policy(path: str | Path) -> tuple[ActorCritic, dict]:
     Returns:
         ``(policy, meta)``; ``meta["config"]`` is the run's config.
     """
-    from visnav.algos.checkpoint import load_checkpoint
-    from visnav.algos.envs import make_vector_env
-    from visnav.models.pruning import load_pruned_state_dict
-
     tensors, meta = load_checkpoint(path)
     cfg = meta["config"]
     env = make_vector_env(cfg["env_id"], 1, cfg["env_kwargs"], cfg.get("vectorization", "auto"))
