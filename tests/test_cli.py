@@ -30,3 +30,36 @@ def test_bad_input_is_one_line_exit_2(argv):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:")
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("argv", [["evaluate", "--checkpoint", "no/such/run", "--suite", "sim", "--episodes", "1"],
+                                  ["train", "--algo", "improved-reinforce", "--out", "unused", "--config",
+                                   "no/such/config.yaml"]])
+def test_missing_user_file_is_one_line_exit_2(argv, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error:") and "no/such/" in err, err
+
+
+@pytest.mark.parametrize("bug", [ValueError("internal bug"), RuntimeError("internal bug"), KeyError("internal bug")])
+def test_internal_bug_propagates_from_main(bug, monkeypatch):
+    import visnav.commands.scenarios as scenarios
+
+    def broken(args):
+        raise bug
+
+    monkeypatch.setattr(scenarios, "_list", broken)  # build_parser (inside main) picks up the patched verb
+    with pytest.raises(type(bug), match="internal bug"):
+        main(["scenarios", "list"])
+
+
+def test_internal_bug_shows_its_traceback():
+    code = ("import sys, visnav.commands.scenarios as s\n"
+            "def broken(args):\n    raise ValueError('internal bug')\n"
+            "s._list = broken\n"
+            "from visnav.cli import main\nsys.exit(main(['scenarios', 'list']))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1  # Python's own exit code for an uncaught exception, not the user-error 2
+    assert "Traceback" in proc.stderr and "ValueError: internal bug" in proc.stderr
+    assert "error: internal bug" not in proc.stderr

@@ -1,6 +1,11 @@
-"""The ``visnav`` command line. Every verb has ``--help``; errors print one line and exit 2.
+"""The ``visnav`` command line. Every verb has ``--help``.
 
 Verbs live in :mod:`visnav.commands`, one module each, listed in ``VERBS``.
+
+Expected errors — bad command-line input (:class:`~visnav.commands.CLIError`, which commands also
+raise for a user-named file that cannot be read), a bad config (:class:`~visnav.config.ConfigError`)
+or a bad checkpoint file (:class:`~visnav.algos.checkpoint.CheckpointError`) — print one line
+``error: ...`` and exit with code 2. Any other exception is a bug and propagates with its traceback.
 """
 
 from __future__ import annotations
@@ -39,17 +44,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def is_user_error(exc: BaseException) -> bool:
+    """Whether ``exc`` is an expected error (bad input, config or file) rather than a bug."""
+    if isinstance(exc, (CLIError, ConfigError)):
+        return True
+    # lazy: the checkpoint module imports torch (~2 s), which a command that fails before loading a
+    # checkpoint (or `--help`) should not pay for; a CheckpointError can only exist once it is imported
+    checkpoint = sys.modules.get("visnav.algos.checkpoint")
+    return checkpoint is not None and isinstance(exc, checkpoint.CheckpointError)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Runs ``visnav ARGV``; returns the exit code (0, 2 for an expected error, 130 when interrupted).
+
+    Raises:
+        Exception: any exception that :func:`is_user_error` does not accept, with its traceback.
+    """
     try:
         args = build_parser().parse_args(argv)
         args.func(args)
-    except (CLIError, ConfigError, ValueError, FileNotFoundError) as exc:
-        text = str(exc).strip()
-        print(f"error: {text.splitlines()[0] if text else type(exc).__name__}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if not is_user_error(exc):
+            raise
+        text = str(exc).strip()
+        print(f"error: {text.splitlines()[0] if text else type(exc).__name__}", file=sys.stderr)
+        return 2
     return 0
 
 

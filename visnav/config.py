@@ -9,10 +9,11 @@ instead of being silently ignored.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import re
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -93,6 +94,25 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     return value
 
 
+def unknown_key_message(key: str, known: Iterable[str], prefix: str = "") -> str:
+    """The one-line error for an unknown ``key``, suggesting the nearest ``known`` one.
+
+    ``unknown config key 'learning_rat' (did you mean 'learning_rate'?)``; with ``prefix`` both names
+    are dotted (``'env_kwargs.widht' (did you mean 'env_kwargs.width'?)``). Without a close match
+    (:func:`difflib.get_close_matches`) the message lists the known keys instead.
+
+    Args:
+        key: the unknown key, without ``prefix``.
+        known: the valid keys at that level.
+        prefix: dotted path of the enclosing mapping ("" at the top level).
+    """
+    dotted = (lambda k: f"{prefix}.{k}") if prefix else (lambda k: k)
+    known = sorted(known)
+    close = difflib.get_close_matches(key, known, n=1)
+    hint = f"did you mean '{dotted(close[0])}'?" if close else f"known: {', '.join(known)}"
+    return f"unknown config key '{dotted(key)}' ({hint})"
+
+
 def from_dict(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "") -> T:
     """Build dataclass ``cls`` from ``data``, rejecting unknown keys.
 
@@ -109,9 +129,7 @@ def from_dict(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "") ->
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     for key in data:
         if key not in fields:
-            name = f"{prefix}.{key}" if prefix else key
-            known = ", ".join(sorted(fields))
-            raise ConfigError(f"unknown config key '{name}' (known: {known})")
+            raise ConfigError(unknown_key_message(str(key), fields, prefix))
     kwargs = {}
     for key, value in data.items():
         where = f"{prefix}.{key}" if prefix else key
@@ -140,7 +158,7 @@ def replace(obj: T, **changes: Any) -> T:
     merged = to_dict(obj)
     for key in changes:
         if key not in merged:
-            raise ConfigError(f"unknown config key '{key}' (known: {', '.join(sorted(merged))})")
+            raise ConfigError(unknown_key_message(key, merged))
     merged.update(changes)
     return from_dict(type(obj), merged)
 

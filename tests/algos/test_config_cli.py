@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import yaml
 
 from tests.algos.conftest import cli
 from visnav.algos import ALGORITHMS
-from visnav.config import ConfigError, to_dict
+from visnav.config import ConfigError, from_dict, replace, to_dict
 from visnav.train import config_class, resolve_config
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -41,6 +42,30 @@ def test_paper_hyperparameters():
 def test_unknown_key_in_python_names_it():
     with pytest.raises(ConfigError, match="learning_rat'"):
         resolve_config("improved-reinforce", {"learning_rat": 1.0})
+
+
+@dataclasses.dataclass
+class _Inner:
+    width: int = 1
+    height: int = 2
+
+
+@dataclasses.dataclass
+class _Outer:
+    inner: _Inner = dataclasses.field(default_factory=_Inner)
+    seed: int = 0
+
+
+def test_unknown_key_suggests_the_nearest_known_one():
+    with pytest.raises(ConfigError, match=r"^unknown config key 'learning_rat' \(did you mean 'learning_rate'\?\)$"):
+        resolve_config("improved-reinforce", {"learning_rat": 1.0})
+    with pytest.raises(ConfigError, match=r"^unknown config key 'inner.widht' \(did you mean 'inner.width'\?\)$"):
+        from_dict(_Outer, {"inner": {"widht": 3}})
+    with pytest.raises(ConfigError, match=r"^unknown config key 'sed' \(did you mean 'seed'\?\)$"):
+        replace(_Outer(), sed=1)
+    # nothing close: the message lists what is known instead of guessing
+    with pytest.raises(ConfigError, match=r"^unknown config key 'inner.colour' \(known: height, width\)$"):
+        from_dict(_Outer, {"inner": {"colour": "red"}})
 
 
 def test_unknown_key_in_config_file_is_one_line_exit_2(tmp_path):

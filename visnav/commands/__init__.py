@@ -1,13 +1,20 @@
 """One module per ``visnav`` verb; each has ``register(subparsers)`` adding its parser.
 
 A module's parser sets ``func`` (called with the parsed args). User errors are raised as
-:class:`visnav.commands.CLIError` (or ``ConfigError``/``ValueError``) and printed as one line.
+:class:`visnav.commands.CLIError` (or :class:`~visnav.config.ConfigError` /
+:class:`~visnav.algos.checkpoint.CheckpointError`) and printed as one line by :mod:`visnav.cli`; a
+file named on the command line that cannot be read is a ``CLIError`` naming it. Anything else is a
+bug and shows its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
+
+import yaml
+
+from visnav.config import ConfigError, parse_yaml
 
 
 class CLIError(Exception):
@@ -21,10 +28,6 @@ def parse_assignments(items: list[str], flag: str = "--set") -> dict[str, Any]:
     Raises:
         CLIError: an item without ``=`` or a value that is not YAML, naming ``flag``.
     """
-    import yaml
-
-    from visnav.config import parse_yaml
-
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
@@ -67,11 +70,16 @@ def policy_source(args: argparse.Namespace) -> str:
 
 def load_agent_arg(args: argparse.Namespace, decision: Any = None) -> Any:
     """:func:`visnav.load_agent` of the ``--checkpoint`` / ``--pretrained`` choice (with an optional decision
-    rule, :class:`visnav.envs.decision.DecisionRule`); a bad file or rule is a CLIError."""
+    rule, :class:`visnav.envs.decision.DecisionRule`).
+
+    Raises:
+        CLIError: a missing or bad checkpoint, or a decision rule the checkpoint's algorithm cannot take.
+    """
+    # lazy: both import torch, which building the parser (every visnav call) must not
     from visnav.agents import load_agent
     from visnav.algos.checkpoint import CheckpointError
 
     try:
         return load_agent(policy_source(args), decision)
-    except (CheckpointError, ValueError) as exc:
+    except (CheckpointError, ConfigError) as exc:
         raise CLIError(str(exc)) from exc

@@ -32,7 +32,7 @@ def _run(args: argparse.Namespace) -> None:
     try:
         summary = adjust_checkpoint(args.checkpoint, args.out, taus, episodes=args.episodes, alpha=args.alpha,
                                     progress=log)
-    except (CheckpointError, ValueError) as exc:
+    except CheckpointError as exc:
         raise CLIError(str(exc)) from exc
     if args.json:
         print(json.dumps(summary))

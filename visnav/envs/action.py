@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
+from visnav.config import ConfigError
 from visnav.sim.robot import ACTION_STEER_DEG, RobotConfig, discrete_wheel_table, wheel_speeds
 
 MAX_STEER_DEG = 30.0
@@ -36,9 +37,9 @@ class ActionConfig:
 
     def __post_init__(self) -> None:
         if self.mode not in ACTION_PARTS:
-            raise ValueError(f"action mode {self.mode!r} is not one of {sorted(ACTION_PARTS)}")
+            raise ConfigError(f"action mode {self.mode!r} is not one of {sorted(ACTION_PARTS)}")
         if not 0.0 <= self.interpolation_smoothing < 1.0:
-            raise ValueError("interpolation_smoothing must be in [0, 1)")
+            raise ConfigError("interpolation_smoothing must be in [0, 1)")
 
 
 class DiscreteActions:

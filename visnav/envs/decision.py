@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from visnav.config import ConfigError
+
 DECISION_RULES = ("argmax", "interpolation")
 
 SCORE_TEMPERATURE = 30.0
@@ -44,9 +46,9 @@ class DecisionRule:
 
     def __post_init__(self) -> None:
         if self.name not in DECISION_RULES:
-            raise ValueError(f"decision rule {self.name!r} is not one of {', '.join(DECISION_RULES)}")
+            raise ConfigError(f"decision rule {self.name!r} is not one of {', '.join(DECISION_RULES)}")
         if not 0.0 <= self.smoothing < 1.0:
-            raise ValueError(f"interpolation smoothing {self.smoothing} must be in [0, 1)")
+            raise ConfigError(f"interpolation smoothing {self.smoothing} must be in [0, 1)")
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any]) -> DecisionRule:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from visnav.config import ConfigError
 from visnav.sim import kernels as K
 
 
@@ -51,11 +52,11 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         if self.path_tight > self.path_loose:
-            raise ValueError("path_tight must not exceed path_loose")
+            raise ConfigError("path_tight must not exceed path_loose")
         if self.speed_low > self.speed_high:
-            raise ValueError("speed_low must not exceed speed_high")
+            raise ConfigError("speed_low must not exceed speed_high")
         if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma={self.gamma} outside (0, 1]")
+            raise ConfigError(f"gamma={self.gamma} outside (0, 1]")
 
     def vector(self) -> np.ndarray:
         """Parameter vector read by the compiled step kernel."""

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from visnav.config import ConfigError
+
 
 @dataclass(frozen=True)
 class CameraConfig:
@@ -36,11 +38,11 @@ class CameraConfig:
 
     def __post_init__(self) -> None:
         if not (16 <= self.width <= 1024 and 16 <= self.height <= 1024):
-            raise ValueError(f"camera resolution {self.width}x{self.height} outside 16..1024")
+            raise ConfigError(f"camera resolution {self.width}x{self.height} outside 16..1024")
         if not (20.0 <= self.hfov_deg <= 150.0):
-            raise ValueError(f"hfov_deg={self.hfov_deg} outside 20..150")
+            raise ConfigError(f"hfov_deg={self.hfov_deg} outside 20..150")
         if self.depth_range <= 0 or self.mount_height <= 0:
-            raise ValueError("depth_range and mount_height must be positive")
+            raise ConfigError("depth_range and mount_height must be positive")
 
     @property
     def focal(self) -> float:

@@ -13,6 +13,7 @@ from typing import Literal
 
 import numpy as np
 
+from visnav.config import ConfigError
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 
@@ -56,11 +57,11 @@ class WeatherParameters:
         for name in ("cloudiness", "precipitation", "precipitation_deposits", "wetness", "fog_density"):
             v = getattr(self, name)
             if not 0.0 <= v <= 100.0:
-                raise ValueError(f"{name}={v} outside 0..100")
+                raise ConfigError(f"{name}={v} outside 0..100")
         if not -90.0 <= self.sun_altitude_angle <= 90.0:
-            raise ValueError(f"sun_altitude_angle={self.sun_altitude_angle} outside -90..90")
+            raise ConfigError(f"sun_altitude_angle={self.sun_altitude_angle} outside -90..90")
         if self.visibility is not None and self.visibility <= 0:
-            raise ValueError(f"visibility={self.visibility} must be positive")
+            raise ConfigError(f"visibility={self.visibility} must be positive")
 
     @property
     def visibility_m(self) -> float:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from visnav.config import ConfigError
 from visnav.sim import kernels as K
 
 
@@ -53,12 +54,12 @@ class RobotConfig:
 
     def __post_init__(self) -> None:
         if self.physics_hz < self.decision_hz:
-            raise ValueError("physics_hz must be at least decision_hz")
+            raise ConfigError("physics_hz must be at least decision_hz")
         if not 0.0 < self.battery_initial <= 1.0:
-            raise ValueError(f"battery_initial={self.battery_initial} outside (0, 1]")
+            raise ConfigError(f"battery_initial={self.battery_initial} outside (0, 1]")
         for name in ("radius", "track_width", "v_ref", "v_max", "wheel_tau", "max_accel", "goal_radius"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive")
+                raise ConfigError(f"{name} must be positive")
 
     def physics_vector(self) -> np.ndarray:
         """Parameter vector read by the compiled step kernel."""

@@ -15,6 +15,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from visnav.config import ConfigError
 from visnav.sim import world as W
 from visnav.sim.geometry import offset_polyline, resample_polyline
 
@@ -64,15 +65,15 @@ class ScenarioSpec:
 
     def __post_init__(self) -> None:
         if self.layout_kind not in LAYOUT_KINDS:
-            raise ValueError(f"layout_kind must be one of {LAYOUT_KINDS}, got {self.layout_kind!r}")
+            raise ConfigError(f"layout_kind must be one of {LAYOUT_KINDS}, got {self.layout_kind!r}")
         if self.route_length is not None and not 10.0 <= self.route_length <= 120.0:
-            raise ValueError(f"route_length={self.route_length} outside 10..120 m")
+            raise ConfigError(f"route_length={self.route_length} outside 10..120 m")
         if self.curve_radius is not None and not 2.0 <= self.curve_radius <= 30.0:
-            raise ValueError(f"curve_radius={self.curve_radius} outside 2..30 m")
+            raise ConfigError(f"curve_radius={self.curve_radius} outside 2..30 m")
         if not 0 <= self.n_dynamic <= 12:
-            raise ValueError(f"n_dynamic={self.n_dynamic} outside 0..12")
+            raise ConfigError(f"n_dynamic={self.n_dynamic} outside 0..12")
         if not 0.8 <= self.lane_width <= 3.0:
-            raise ValueError(f"lane_width={self.lane_width} outside 0.8..3.0 m")
+            raise ConfigError(f"lane_width={self.lane_width} outside 0.8..3.0 m")
 
 
 # Obstacle footprints: (shape, half_length, half_width, height, rgb)
