@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from visnav.config import ConfigError
 from visnav.envs.decision import DecisionRule
 
 # env options a trained policy depends on (its input); the rest may change at evaluation
@@ -37,6 +38,7 @@ class PolicyAgent:
         self.env_kwargs = self.decision.env_kwargs({k: v for k, v in env_kwargs.items() if k in POLICY_ENV_KEYS})
         self.meta = meta
         self._last: tuple[Any, float] | None = None  # (observation object, raw value) of the last act()
+        self._last_batch: tuple[Any, np.ndarray] | None = None  # the same for the last act_batch()
 
     def reset(self) -> None:
         """The policy has no memory between steps."""
@@ -69,6 +71,38 @@ class PolicyAgent:
         if not deterministic:
             return int(torch.distributions.Categorical(logits=logits).sample()[0])
         return self.decision.command(logits[0].numpy())
+
+    def act_batch(self, obs: dict[str, np.ndarray], active: np.ndarray | None = None) -> np.ndarray:
+        """Greedy commands for a batch of raw observations (each array with a leading instance axis).
+
+        One forward pass for the whole batch: action indices (N,) or interpolation scores (N, 6) by the
+        decision rule; ``active`` (the instances an evaluation still records) does not change them.
+        :meth:`value_batch` of the same observation object reuses the pass.
+        """
+        import torch
+
+        from visnav.algos.torch_base import obs_tensor
+
+        del active
+        with torch.no_grad():
+            logits, value = self.policy(obs_tensor(obs))
+        self._last_batch = (obs, value.numpy().reshape(-1).astype(np.float64))
+        return self.decision.commands(logits.numpy())
+
+    def value_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """:meth:`value` for a batch (N,), reusing :meth:`act_batch`'s forward pass of the same observation."""
+        import torch
+
+        from visnav.algos.torch_base import obs_tensor
+
+        if self.meta.get("algo") == "reinforce":
+            return np.full(len(next(iter(obs.values()))), np.nan)
+        if self._last_batch is not None and self._last_batch[0] is obs:
+            raw = self._last_batch[1]
+        else:
+            with torch.no_grad():
+                raw = self.policy(obs_tensor(obs))[1].numpy().reshape(-1).astype(np.float64)
+        return raw * self.value_scale
 
     def discrete_action(self, command: np.ndarray) -> int:
         """The discrete action recorded for a command (:meth:`DecisionRule.discrete_action`)."""
@@ -241,10 +275,11 @@ def load_agent(path: str | Path, decision: DecisionRule | None = None) -> Policy
             ``ddpg``, ``dqn`` and ``transformer-ppo`` an :class:`SB3Agent`; or ``"pretrained"``, the
             policy shipped with visnav (:mod:`visnav.pretrained`).
         decision: decision rule of an actor-critic policy (improved-reinforce / reinforce); ``None`` = the
-            one its run was configured with. SB3 agents keep their own (``ValueError`` if one is given).
+            one its run was configured with. SB3 agents keep their own (``ConfigError`` if one is given).
 
     Raises:
         visnav.algos.checkpoint.CheckpointError: missing, truncated or corrupt checkpoint.
+        visnav.config.ConfigError: a ``decision`` for an SB3 checkpoint.
     """
     from visnav.algos.checkpoint import load_checkpoint
     from visnav.algos.torch_base import load_policy
@@ -256,7 +291,7 @@ def load_agent(path: str | Path, decision: DecisionRule | None = None) -> Policy
     tensors, meta = load_checkpoint(p)
     if meta.get("algo") in SB3_ALGOS:
         if decision is not None:
-            raise ValueError(f"a decision rule applies to improved-reinforce / reinforce policies, not {meta['algo']}")
+            raise ConfigError(f"a decision rule applies to improved-reinforce / reinforce policies, not {meta['algo']}")
         return load_sb3_agent(tensors, meta)
     policy, meta = load_policy(p)
     cfg = meta["config"]

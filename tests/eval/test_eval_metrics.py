@@ -19,9 +19,7 @@ from visnav.eval.metrics import (
     cte_rms,
     discounted_returns,
     driving_score,
-    ended_standing,
     episode_metrics,
-    episode_outcome,
     fault_events,
     latency_percentiles_ms,
     navigation_stability,
@@ -374,23 +372,3 @@ def test_episode_rows(make_trace):
     assert tuple(rows[0])[: len(EPISODE_ID_KEYS)] == EPISODE_ID_KEYS
     assert rows[0]["seed"] == 3 and rows[0]["scenario_id"] == "curve-7" and rows[0]["nsr"] == 100.0
     assert rows[1]["nsr"] == 0.0 and rows[1]["collisions_per_km"] == pytest.approx(25.0)
-
-
-def test_episode_outcome_names_how_the_episode_ended(make_trace):
-    assert episode_outcome(make_trace(extra={"end": "goal"})) == "success"
-    crash = make_trace(success=False, collision=True, collision_kind="pedestrian", extra={"end": "collision"})
-    assert episode_outcome(crash) == "pedestrian"
-    assert episode_outcome(make_trace(success=False, timeout=True, extra={"end": "timeout"})) == "timeout"
-    assert episode_outcome(make_trace(success=False, extra={"end": "battery"})) == "battery"
-    # traces recorded without the runner's label: from the flags
-    assert episode_outcome(make_trace(success=False, collision=True, collision_kind="kerb")) == "kerb"
-    assert episode_outcome(make_trace(success=False, timeout=True)) == "timeout"
-    assert episode_outcome(make_trace()) == "success"
-
-
-def test_ended_standing_needs_the_last_decisions_all_below_the_stopped_speed(make_trace):
-    speed = np.r_[np.full(50, 1.0), np.full(100, 0.01)]
-    assert ended_standing(make_trace(speed=speed))
-    assert not ended_standing(make_trace(speed=np.r_[speed[:-1], 0.2]))  # moving again at the end
-    assert not ended_standing(make_trace(speed=np.full(99, 0.0)))  # too short to tell
-    assert ended_standing(make_trace(speed=np.full(10, 0.0)), decisions=10)

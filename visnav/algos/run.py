@@ -3,6 +3,10 @@
 :func:`visnav.train.train` creates a :class:`Run` and hands it to the algorithm's
 ``train(cfg, run)``. The algorithm only decides *what* to save (its tensors and counters); the
 run decides where, when and how (atomically, with the resolved config and RNG states).
+
+The evaluation itself is injected (``evaluator``): the evaluation loop lives in a higher layer
+(:class:`visnav.eval.runner.Evaluator`, wired in by :func:`visnav.train.train`), so a learner
+and every other evaluation of its checkpoints share one loop and one figure.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -19,9 +23,23 @@ import torch
 from visnav.algos.checkpoint import latest_checkpoint, load_checkpoint, rng_state, save_checkpoint
 from visnav.algos.config import CommonConfig
 from visnav.algos.envs import eval_env_kwargs
-from visnav.algos.evaluation import ActFn, Evaluator
 from visnav.algos.logger import RunLogger
+from visnav.algos.torch_base import ActFn
 from visnav.config import to_dict
+
+
+class Evaluator(Protocol):
+    """A greedy evaluation of an action function on the run's held-out scenarios."""
+
+    def __call__(self, act: ActFn) -> dict[str, float]:
+        """``success_rate`` (NaN when the env reports none), ``episodic_return``, ``episodic_length``."""
+        ...
+
+    def close(self) -> None: ...
+
+
+EvaluatorFactory = Callable[[dict[str, Any]], Evaluator]
+"""Builds the run's evaluator from the evaluation env's options."""
 
 
 @dataclass
@@ -55,13 +73,16 @@ class Run:
         cfg: the resolved config.
         out: the run folder.
         resume: continue from the newest checkpoint in ``out/checkpoints``.
+        evaluator: builds the evaluator (at the first :meth:`evaluate`) from the evaluation env's options;
+            ``None``: the run cannot evaluate.
 
     Attributes:
         start_step: env steps already done (0 for a fresh run).
         restored: ``(tensors, meta)`` of the checkpoint resumed from, else ``None``.
     """
 
-    def __init__(self, algo: str, cfg: CommonConfig, out: str | Path, resume: bool = False) -> None:
+    def __init__(self, algo: str, cfg: CommonConfig, out: str | Path, resume: bool = False,
+                 evaluator: EvaluatorFactory | None = None) -> None:
         self.algo, self.cfg, self.out = algo, cfg, Path(out)
         self.ckpt_dir = self.out / "checkpoints"
         self.restored: tuple[dict[str, torch.Tensor], dict[str, Any]] | None = None
@@ -73,6 +94,7 @@ class Run:
         self.eval_due = Every(cfg.eval_every).start_at(self.start_step)
         self.ckpt_due = Every(cfg.checkpoint_every).start_at(self.start_step)
         self.log_due = Every(cfg.log_every).start_at(self.start_step)
+        self._make_evaluator = evaluator
         self._evaluator: Evaluator | None = None
         self.last_eval: dict[str, float] = {}
         self._last_eval_step = -1
@@ -100,10 +122,10 @@ class Run:
         rule's action mode, :meth:`visnav.envs.decision.DecisionRule.env_kwargs`); used at the first call only.
         """
         if self._evaluator is None:
+            if self._make_evaluator is None:
+                raise RuntimeError("this run was created without an evaluator")
             kwargs = eval_env_kwargs(self.cfg.env_id, self.cfg.env_kwargs, self.cfg.eval_env_kwargs)
-            kwargs = kwargs if env_options is None else env_options(kwargs)
-            self._evaluator = Evaluator(self.cfg.env_id, kwargs, self.cfg.eval_episodes, self.cfg.eval_seed,
-                                        self.cfg.vectorization)
+            self._evaluator = self._make_evaluator(kwargs if env_options is None else env_options(kwargs))
         if step == self._last_eval_step:  # e.g. the final evaluation right after a periodic one
             return self.last_eval
         trained = self.train_wall_s  # read before the evaluation, which is not training time

@@ -13,7 +13,7 @@ from visnav.commands import CLIError, add_policy_source, load_agent_arg, parse_a
 def _run(args: argparse.Namespace) -> None:
     from visnav.eval.metrics import aggregate_metrics
     from visnav.eval.records import append_jsonl
-    from visnav.eval.runner import evaluate
+    from visnav.eval.runner import EVAL_SEED, evaluate
     from visnav.sim.suite import SUITE_NAMES, get_suite
 
     if args.threads < 1:
@@ -40,7 +40,8 @@ def _run(args: argparse.Namespace) -> None:
     if records is not None:
         records.parent.mkdir(parents=True, exist_ok=True)
         records.write_text("")
-    traces = evaluate(factory, args.suite, args.split, episodes=args.episodes, seed=args.seed, algo=algo,
+    seed = EVAL_SEED if args.seed is None else args.seed
+    traces = evaluate(factory, args.suite, args.split, episodes=args.episodes, seed=seed, algo=algo,
                       expert_factory=expert, env_kwargs=env_kwargs, progress=not args.json,
                       on_episode=(lambda t: append_jsonl(records, t)) if records is not None else None)
     metrics = aggregate_metrics(traces)
@@ -58,8 +59,8 @@ def _run(args: argparse.Namespace) -> None:
 
 def _planner_factory(args: argparse.Namespace):
     """The agent factory of ``--planner`` / ``--expert``: the planner with the ``--planner-set`` settings."""
-    from visnav.planner import LocalPlannerConfig, PlannerAgent, PlannerConfig
     from visnav.config import from_dict
+    from visnav.planner import LocalPlannerConfig, PlannerAgent, PlannerConfig
 
     if args.planner_set and not (args.planner or args.expert):
         raise CLIError("--planner-set: needs --planner or --expert")
@@ -92,13 +93,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "robustness/speed_2-4; episode k of the selection uses noise seed --seed + k)")
     p.add_argument("--split", default="test", choices=["train", "test"], help="which split of the suite")
     p.add_argument("--episodes", type=int, default=None, help="evaluate only the first N instances")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor-noise streams")
+    p.add_argument("--seed", type=int, default=None,
+                   help="reset seed of the first scenario (scenario k gets --seed + k: its sensor noise); default "
+                        "1000000, the seed of the training-time evaluation, so both give a checkpoint one figure")
     p.add_argument("--expert", action="store_true",
                    help="label every step with the planner's action (decision accuracy / recall)")
     p.add_argument("--planner-set", action="append", metavar="KEY=VALUE",
                    help="a local-planner setting of --planner / --expert (a field of "
-                        "visnav.algos.planner.LocalPlannerConfig, e.g. soft_dynamic=1.6), to check a labelling "
-                        "teacher before training with imitation_planner; repeatable")
+                        "visnav.planner.LocalPlannerConfig, e.g. soft_dynamic=1.6); repeatable")
     p.add_argument("--records", help="write one JSON line per episode (EpisodeTrace) to this file")
     p.add_argument("--json", action="store_true", help="print one JSON object (nsr in percent, episodes, metrics)")
     p.add_argument("--decision", choices=["argmax", "interpolation"], default=None,

@@ -9,9 +9,9 @@ itself. The shift is the same for every state, so it is folded into the bias of 
 adjusted checkpoint is an ordinary one, and ``visnav evaluate``, ``visnav export`` (ONNX) and
 ``visnav.load_agent`` all drive the adjusted policy at no extra cost.
 
-π̄ and the choice of τ come from the suite's *training* split only (greedy episodes, one per scenario, as the
-training-time evaluation runs them), so the test split stays untouched by the selection (other envs: the run's
-own env, on the training-time evaluation's instances).
+π̄ and the choice of τ come from the suite's *training* split only (greedy episodes, one per scenario, through
+the one evaluation loop, :class:`visnav.eval.runner.Evaluator`), so the test split stays untouched by the
+selection (other envs: the run's own env, on the training-time evaluation's instances).
 """
 
 from __future__ import annotations
@@ -24,11 +24,13 @@ import numpy as np
 import torch
 
 from visnav.algos.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from visnav.algos.evaluation import Evaluator
 from visnav.algos.torch_base import load_policy, obs_tensor
+from visnav.config import ConfigError
+from visnav.eval.runner import EVAL_SEED, ActAgent, Evaluator
 
-#: Seed of the greedy episodes (the training-time evaluation's, so their figures compare with it).
-EPISODE_SEED = 1_000_000
+#: Seed of the greedy episodes (every evaluation's, so these figures compare with the training-time and
+#: ``visnav evaluate`` figures of the same scenarios).
+EPISODE_SEED = EVAL_SEED
 #: The env whose scenarios are split into training and test sets.
 SUITE_ENV = "VisNav-Suite-v0"
 
@@ -63,12 +65,12 @@ def greedy_success(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, A
 
     evaluator = Evaluator(env_id, env_kwargs, episodes, EPISODE_SEED)
     try:
-        evaluator(act)
+        flags = [episode.success for episode in evaluator.run(ActAgent(act))]
     finally:
         evaluator.close()
-    if evaluator.last_successes is None:
-        raise ValueError(f"{env_id} reports no success flag for every episode; cannot compare adjustments")
-    return evaluator.last_successes, (total / count).numpy()
+    if None in flags:
+        raise CheckpointError(f"{env_id} reports no success flag for every episode; cannot compare adjustments")
+    return np.array(flags, dtype=bool), (total / count).numpy()
 
 
 def paired_p_value(a: np.ndarray, b: np.ndarray) -> float:
@@ -104,11 +106,11 @@ def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[fl
         A summary: the prior, every candidate's training-split success, the chosen τ, the written path.
     """
     if not taus or any(t < 0 for t in taus):
-        raise ValueError(f"taus must be a non-empty list of values >= 0, got {taus}")
+        raise ConfigError(f"taus must be a non-empty list of values >= 0, got {taus}")
     source = Path(checkpoint)
     folders = {source.resolve(), (source / "checkpoints").resolve()} if source.is_dir() else {source.resolve().parent}
     if Path(out_dir).resolve() in folders:
-        raise ValueError(f"--out {out_dir} would overwrite the checkpoint it adjusts; choose another folder")
+        raise ConfigError(f"--out {out_dir} would overwrite the checkpoint it adjusts; choose another folder")
     tensors, meta = load_checkpoint(checkpoint)
     if "logit_adjustment" in meta:
         done = meta["logit_adjustment"]["tau"]
@@ -119,7 +121,7 @@ def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[fl
     env_kwargs = dict(meta["config"].get("env_kwargs") or {})
     mode = env_kwargs.get("action_mode") or (env_kwargs.get("action") or {}).get("mode", "discrete")
     if mode != "discrete":
-        raise ValueError(f"logit adjustment needs discrete actions; the run used action mode {mode!r}")
+        raise CheckpointError(f"logit adjustment needs discrete actions; the run used action mode {mode!r}")
     if env_id == SUITE_ENV:
         env_kwargs["split"] = "train"
     flags = {}

@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 from scipy.signal import lfilter
 
-from visnav.envs.stuck import STOPPED_SPEED
 from visnav.eval.records import (
     BRAKE,
     LEFT_ACTIONS,
@@ -140,26 +139,6 @@ def _clearance_or_inf(clearance: np.ndarray) -> np.ndarray:
 def navigation_success(trace: EpisodeTrace) -> bool:
     """True when the episode reached the goal without collision before the time limit."""
     return bool(trace.success and not trace.collision and not trace.timeout)
-
-
-def episode_outcome(trace: EpisodeTrace) -> str:
-    """How an episode ended, for failure tables: ``success``, the collision category (``pedestrian``,
-    ``vehicle``, ``static``, ``kerb``), ``timeout`` or ``battery``. Reads the runner's ``extra["end"]`` label
-    and falls back to the trace's flags for traces recorded without one."""
-    end = trace.extra.get("end")
-    if end is None:
-        end = "goal" if trace.success else "collision" if trace.collision else "timeout" if trace.timeout else "battery"
-    if end == "goal":
-        return "success"
-    if end == "collision":
-        return trace.collision_kind or "static"
-    return end
-
-
-def ended_standing(trace: EpisodeTrace, decisions: int = 100) -> bool:
-    """Whether the robot stood still (slower than :data:`visnav.envs.stuck.STOPPED_SPEED`) for the episode's
-    last ``decisions`` decisions: a time-out of this kind is a trap or a deadlock, not a slow drive."""
-    return bool(len(trace.speed) >= decisions and np.all(np.abs(trace.speed[-decisions:]) < STOPPED_SPEED))
 
 
 def route_completion(trace: EpisodeTrace) -> float:

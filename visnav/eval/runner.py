@@ -1,23 +1,31 @@
-"""Run an agent over a suite and record every episode as an :class:`EpisodeTrace`.
+"""The one evaluation loop: greedy episodes on a vector env, one episode per instance, recorded as traces.
 
-This is the one evaluation loop of visnav: ``visnav evaluate`` and ``visnav reproduce`` both use
-:func:`evaluate` (and :func:`run_episode` for a single episode).
+Every evaluation in visnav goes through :func:`run_batch`: training-time evaluation and ``visnav debias``
+(:class:`Evaluator`), ``visnav evaluate``, ``visnav reproduce`` and ``visnav demo`` (:func:`evaluate`).
 
-An *agent* has ``reset()`` (called at episode start) and ``act(obs, deterministic=True)`` taking
-one raw observation as the env returns it and returning the command the env steps with: a discrete
-action ``int``, or, for continuous-control agents (``continuous = True``, e.g. SAC/DDPG
-:class:`visnav.agents.SB3Agent`), a ``(steering, speed)`` array together with
-``discrete_action(command) -> int``, the discrete action recorded for the metrics (stability,
-decision accuracy). Optionally ``value(obs) -> float`` (the critic in the env's reward units, for
-the value metrics), ``planning_time_s`` (set by planners after each ``act``) and ``meta`` (the
-checkpoint metadata; its ``config.seed`` is the training seed stored in ``trace.seed``).
-Privileged agents (the classical planner) are built per environment by an *agent factory*
-``factory(env) -> agent``; an expert labeller (same signature) labels every step with the
-expert's action for the accuracy/recall metrics.
+Seeds: scenario ``k`` of a selection (the ``k``-th instance of a suite selection, or instance ``k`` of a
+procedural env) is reset with seed ``seed + k`` whatever batch it runs in, so one policy gets one figure
+wherever it is evaluated. Instances whose env options differ (suite groups with their own noise or robot
+speed) run in separate batches.
 
-Seeds: ``trace.seed`` is the evaluated policy's **training** seed (the unit of the statistics,
-see :mod:`visnav.eval.records`); the seed the env was reset with for the episode (its sensor-noise
-stream) is ``trace.extra["env_seed"]``.
+Agents. A *batched* agent has ``reset()`` (called once after the batch's reset) and
+``act_batch(obs, active)`` taking the vector env's observation (every array with a leading instance axis)
+and returning one command per instance (``active`` marks the instances still in their evaluated episode;
+the commands of the others are stepped but never recorded). Optionally ``value_batch(obs)`` (the critic
+in the env's reward units, after ``act_batch`` on the same observation) and ``planning_times_s`` (the
+planner's compute time per instance of the last ``act_batch``). A *per-observation* agent has
+``reset()`` and ``act(obs, deterministic=True)`` for one instance's observation, optionally ``value(obs)``
+and ``planning_time_s``; :func:`evaluate` gives it a vector env of one instance per episode, so it may
+keep per-episode state or read the env it was built for. Either kind may be continuous-control
+(``continuous = True`` with ``discrete_action(command) -> int``, the discrete action recorded for the
+metrics). Agents are built per env by an *agent factory* ``factory(env) -> agent`` (a loaded policy is
+``lambda env: agent``); an *expert* (same signature, e.g. the classical planner) labels every step with
+its own action for the accuracy and recall metrics.
+
+Records: on visnav's native vector env every episode becomes an :class:`~visnav.eval.records.EpisodeTrace`.
+``trace.seed`` is the evaluated policy's **training** seed (the unit of the statistics, see
+:mod:`visnav.eval.records`); the episode's reset seed is ``trace.extra["env_seed"]``. Other Gymnasium envs
+(e.g. CartPole in training-time evaluation) give each episode's return, length and success flag only.
 """
 
 from __future__ import annotations
@@ -30,42 +38,88 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+from gymnasium.vector import VectorEnv
 from tqdm import tqdm
 
-from visnav.envs.nav_env import VisNavEnv
-from visnav.envs.scenario_source import Instance
-from visnav.envs.suite_source import SuiteSource, suite_env_kwargs
-from visnav.eval.records import EpisodeTrace, TraceRecorder
+from visnav.algos.envs import finished_episodes, is_visnav, make_vector_env, resolve_env_id
+from visnav.envs.core import step_info
+from visnav.envs.vector import VisNavVectorEnv
+from visnav.eval.records import UNKNOWN_EXPERT_ACTION, EpisodeTrace, TraceRecorder
 from visnav.sim import world as W
 from visnav.sim.geometry import to_frame
-from visnav.sim.suite import SuiteInstance, get_suite
+from visnav.sim.suite import SuiteInstance, get_suite, select_instances
 
+EVAL_SEED = 1_000_000
+"""Default first reset seed of every evaluation (the training-time evaluation's ``eval_seed`` default)."""
+
+SUITE_ENV = "VisNav-Suite-v0"
 STATIC_COLLISIONS = {"box", "cone", "barrier", "wall", "parked_vehicle", "tunnel"}
 CORRIDOR_MARGIN = 0.6  # metres beyond the moving agent's half-width: half a lane
 
 
 class Agent(Protocol):
-    """What the runner drives (see the module docstring for the optional members)."""
+    """A per-observation agent (see the module docstring for the optional members)."""
 
     def reset(self) -> None: ...
 
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int | np.ndarray: ...
 
 
-AgentFactory = Callable[[VisNavEnv], Agent]
+class BatchAgent(Protocol):
+    """A batched agent (see the module docstring for the optional members)."""
+
+    def reset(self) -> None: ...
+
+    def act_batch(self, obs: Any, active: np.ndarray) -> np.ndarray: ...
 
 
-class _SequenceSource:
-    """Hands out suite instances in order (one per reset)."""
+AgentFactory = Callable[[VectorEnv], Agent | BatchAgent]
 
-    def __init__(self, source: SuiteSource) -> None:
-        self.source = source
-        self.next = 0
 
-    def draw(self, rng: np.random.Generator) -> Instance:
-        inst = self.source.instance(self.next % len(self.source))
-        self.next += 1
-        return inst
+class ActAgent:
+    """A batched action function (batched observation → commands) as a batched agent."""
+
+    def __init__(self, act: Callable[[Any], np.ndarray]) -> None:
+        self.act = act
+
+    def reset(self) -> None:
+        """Nothing to reset: the function has no memory."""
+
+    def act_batch(self, obs: Any, active: np.ndarray) -> np.ndarray:
+        """``act(obs)`` for every instance."""
+        del active
+        return np.asarray(self.act(obs))
+
+
+@dataclass
+class Episode:
+    """The first episode of one instance of a batch.
+
+    Attributes:
+        index: the scenario's position ``k`` in the selection.
+        env_seed: the seed its instance was reset with (``seed + k``).
+        episode_return: sum of its rewards.
+        length: its decisions.
+        success: whether it reached the goal; ``None`` when the env reports no success flag.
+        trace: its record (visnav's native vector env only).
+    """
+
+    index: int
+    env_seed: int
+    episode_return: float
+    length: int
+    success: bool | None
+    trace: EpisodeTrace | None = None
+
+
+@dataclass(frozen=True)
+class TraceLabels:
+    """What :func:`run_batch` writes into every trace besides the episode itself."""
+
+    suite: str = ""
+    split: str = ""
+    algo: str = "agent"
+    train_seed: int = 0
 
 
 def collision_category(kind: str | None) -> str | None:
@@ -75,73 +129,22 @@ def collision_category(kind: str | None) -> str | None:
     return "static" if kind in STATIC_COLLISIONS else kind
 
 
-def moving_obstacle_in_corridor(env: VisNavEnv, sensor_range: float) -> bool:
-    """A moving agent ahead of the robot, within sensor range, in its lane corridor."""
-    sim = env.sim
-    n = int(sim.worlds.obs_n[0])
+def moving_obstacle_in_corridor(sim: Any, index: int, sensor_range: float) -> bool:
+    """A moving agent ahead of robot ``index``, within sensor range, in its lane corridor."""
+    n = int(sim.worlds.obs_n[index])
     if n == 0:
         return False
-    obs = sim.worlds.obstacles[0, :n]
-    moving = (sim.worlds.dynamics[0, :n, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] > 0)
+    obs = sim.worlds.obstacles[index, :n]
+    moving = (sim.worlds.dynamics[index, :n, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] > 0)
     if not moving.any():
         return False
-    ahead, side = to_frame(obs[moving, W.OBS_X], obs[moving, W.OBS_Y], *sim.robot[0, :3])
+    ahead, side = to_frame(obs[moving, W.OBS_X], obs[moving, W.OBS_Y], *sim.robot[index, :3])
     half = obs[moving, W.OBS_HW] + CORRIDOR_MARGIN
     return bool(np.any((ahead > 0) & (ahead < sensor_range) & (np.abs(side) < half)))
 
 
-@dataclass
-class EpisodeSpec:
-    """One evaluation episode: the instance and the env kwargs it needs."""
-
-    instance: SuiteInstance
-    env_kwargs: dict[str, Any]
-
-
-def episode_specs(suite: str, split: str, episodes: int | None = None) -> list[EpisodeSpec]:
-    """The episodes of a suite split (the first ``episodes`` instances, or all)."""
-    instances = get_suite(suite, split)
-    if episodes is not None:
-        instances = instances[:episodes]
-    return [EpisodeSpec(si, dict(si.env_kwargs)) for si in instances]
-
-
-def _groups(specs: Sequence[EpisodeSpec]) -> Iterator[tuple[dict[str, Any], list[SuiteInstance]]]:
-    """Consecutive runs of episodes sharing env kwargs (one env per run)."""
-    key, batch, kwargs = None, [], {}
-    for spec in specs:
-        k = json.dumps(spec.env_kwargs, sort_keys=True)
-        if k != key and batch:
-            yield kwargs, batch
-            batch = []
-        key, kwargs = k, spec.env_kwargs
-        batch.append(spec.instance)
-    if batch:
-        yield kwargs, batch
-
-
-def suite_env(instances: Sequence[SuiteInstance], env_kwargs: Mapping[str, Any] | None = None,
-              render_mode: str | None = None) -> VisNavEnv:
-    """An env that plays ``instances`` in order, one per ``reset``.
-
-    Args:
-        instances: suite instances sharing their ``env_kwargs`` (the first one's are used).
-        env_kwargs: env options on top of the instances' own (e.g. the policy's ``width``/``height``).
-        render_mode: the env's render mode (``"rgb_array"`` for GIFs).
-
-    Returns:
-        The env; its ``k``-th reset loads ``instances[k % len(instances)]``.
-    """
-    merged = {**instances[0].env_kwargs, **(env_kwargs or {})}
-    probe = VisNavEnv(layout="suite", **suite_env_kwargs(instances[0], **merged))
-    env = VisNavEnv(config=probe.cfg, source=_SequenceSource(SuiteSource(probe.cfg, list(instances))),
-                    render_mode=render_mode)
-    probe.close()
-    return env
-
-
-def recorded_action(agent: Agent, command: Any) -> int:
-    """The discrete action (0..5) recorded for the command ``agent.act`` returned.
+def recorded_action(agent: Any, command: Any) -> int:
+    """The discrete action (0..5) recorded for one instance's command.
 
     A continuous-control agent (``agent.continuous`` true) maps its command with
     ``agent.discrete_action`` (e.g. :func:`visnav.agents.nearest_discrete_action`); a discrete
@@ -171,93 +174,272 @@ def training_seed(agent: Any, default: int = 0) -> int:
     return int(seed) if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else default
 
 
-def run_episode(env: VisNavEnv, agent: Agent, expert: Agent | None, algo: str, seed: int,
-                suite: str, split: str, max_steps: int | None = None, train_seed: int = 0,
-                on_step: Callable[[VisNavEnv], None] | None = None) -> EpisodeTrace:
-    """Drive one episode (the env's next instance) greedily and record it.
+def is_batched(agent: Any) -> bool:
+    """Whether ``agent`` acts on a whole batch (``act_batch``) rather than on one observation."""
+    return callable(getattr(agent, "act_batch", None))
+
+
+# --------------------------------------------------------------------------- one decision per instance
+
+
+@dataclass
+class _Decisions:
+    """One step's commands of every instance and what is recorded about them (entries of inactive ones unused)."""
+
+    commands: np.ndarray
+    actions: np.ndarray
+    latency: np.ndarray
+    value: np.ndarray
+    planning: np.ndarray
+
+
+def _row(obs: Any, i: int) -> Any:
+    return {k: v[i] for k, v in obs.items()} if isinstance(obs, Mapping) else obs[i]
+
+
+def _decide(agent: Any, obs: Any, active: np.ndarray, record: bool = True) -> _Decisions:
+    """The agent's commands for every instance (per-observation agents are asked for the active ones only);
+    with ``record``, also the recorded action, latency, value and planning time of each active one."""
+    n = len(active)
+    idx = np.flatnonzero(active)
+    value = np.full(n, math.nan)
+    planning = np.full(n, math.nan)
+    latency = np.full(n, math.nan)
+    if is_batched(agent):
+        t0 = time.perf_counter()
+        commands = np.asarray(agent.act_batch(obs, active))
+        latency[:] = (time.perf_counter() - t0) / n  # the batch's compute time, shared by its decisions
+        if record and callable(getattr(agent, "value_batch", None)):
+            value[:] = agent.value_batch(obs)
+        if getattr(agent, "planning_times_s", None) is not None:
+            planning[:] = agent.planning_times_s
+    else:
+        has_value = record and callable(getattr(agent, "value", None))
+        picked = []
+        for i in idx:
+            row = _row(obs, i)
+            t0 = time.perf_counter()
+            picked.append(agent.act(row, deterministic=True))
+            latency[i] = time.perf_counter() - t0
+            if has_value:  # after act: agents may reuse its forward pass
+                value[i] = float(agent.value(row))
+            planning[i] = float(getattr(agent, "planning_time_s", math.nan))
+        # finished instances still step (the vector env resets them itself); any valid command does
+        filler = [picked[0]] * n
+        for i, command in zip(idx, picked, strict=True):
+            filler[i] = command
+        commands = np.stack([np.asarray(c) for c in filler])
+    actions = np.full(n, UNKNOWN_EXPERT_ACTION, dtype=np.int64)
+    for i in idx if record else ():
+        actions[i] = recorded_action(agent, commands[i])
+    return _Decisions(commands, actions, latency, value, planning)
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+class _Recorder:
+    """Per-step records of every instance of a native visnav vector env."""
+
+    def __init__(self, env: VisNavVectorEnv, seeds: Sequence[int], labels: TraceLabels) -> None:
+        self.env, self.seeds, self.labels = env, list(seeds), labels
+        n = env.num_envs
+        self.instances = list(env.instances)  # the autoreset replaces env.instances[i] when i ends
+        self.recorders = [TraceRecorder() for _ in range(n)]
+        self.pose = [tuple(env.sim.robot[i, :2]) for i in range(n)]
+        self.driven = np.zeros(n)
+        self.range = env.cfg.camera.depth_range
+
+    def corridor(self, active: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(active), dtype=bool)
+        for i in np.flatnonzero(active):
+            out[i] = moving_obstacle_in_corridor(self.env.sim, int(i), self.range)
+        return out
+
+    def info(self, i: int, info: dict[str, Any], done: bool) -> dict[str, Any]:
+        """Instance ``i``'s step info (from ``final_info`` when it ended: the sim already holds its next episode)."""
+        if done:
+            return info["final_info"][i]
+        sim = self.env.sim
+        return step_info(sim.quant[i], sim.terms[i], sim.robot[i])
+
+    def record(self, i: int, step: dict[str, Any], reward: float, decisions: _Decisions, label: int,
+               corridor: bool) -> None:
+        x, y, yaw = step["pose"]
+        self.driven[i] += math.hypot(x - self.pose[i][0], y - self.pose[i][1])
+        self.pose[i] = (x, y)
+        self.recorders[i].record_step(
+            time=step["sim_time"], x=x, y=y, yaw=yaw, speed=step["speed"], yaw_rate=step["yaw_rate"],
+            cte=step["cte"], clearance=step["clearance"], action=int(decisions.actions[i]), reward=reward,
+            route_progress=step["route_progress"], expert_action=label, value=decisions.value[i],
+            decision_latency_s=decisions.latency[i], planning_latency_s=decisions.planning[i],
+            obstacle_in_corridor=corridor)
+
+    def finish(self, i: int, step: dict[str, Any]) -> EpisodeTrace:
+        inst, lab = self.instances[i], self.labels
+        end = "goal" if step["success"] else "collision" if step["collision"] else (
+            "battery" if step["battery_out"] else "timeout")
+        return self.recorders[i].finish(
+            success=step["success"], collision=step["collision"], timeout=end == "timeout",
+            collision_kind=collision_category(step["collision_kind"]), route_length=inst.world.route_length,
+            shortest_path_length=inst.world.route_length, path_length_driven=float(self.driven[i]),
+            scenario_id=inst.instance_id or "", suite=lab.suite, split=lab.split, seed=lab.train_seed, algo=lab.algo,
+            extra={"end": end, "route_completion": step["route_completion"], "layout_kind": inst.spec.layout_kind,
+                   "env_seed": int(self.seeds[i])})
+
+
+def run_batch(env: VectorEnv, agent: Any, seeds: Sequence[int], instances: Sequence[int] | None = None, *,
+              expert: Any = None, max_steps: int | None = None, labels: TraceLabels | None = None,
+              on_step: Callable[[VectorEnv], None] | None = None,
+              on_done: Callable[[Episode], None] | None = None, record: bool = True) -> list[Episode]:
+    """Drives the first episode of every instance of ``env`` greedily and records it.
 
     Args:
-        env: the env (e.g. from :func:`suite_env`).
-        agent: the evaluated agent; the env steps with its command (see :func:`recorded_action`
-            for the action recorded).
-        expert: optional expert labeller (``expert_action`` of every step).
-        algo: label stored in ``trace.algo``.
-        seed: the env is reset with this seed (its noise stream); stored in ``extra["env_seed"]``.
-        suite: label stored in ``trace.suite``.
-        split: label stored in ``trace.split``.
+        env: a same-step-autoreset vector env (:func:`visnav.algos.envs.make_vector_env`); on visnav's
+            native one every episode is recorded as a trace.
+        agent: a batched or per-observation agent (see the module docstring).
+        seeds: instance ``i`` is reset with ``seeds[i]`` (its scenario draw and sensor-noise stream).
+        instances: suite envs only: instance ``i`` plays the ``instances[i]``-th scenario of the env's selection.
+        expert: optional labeller (an agent of either kind) whose action is recorded as ``expert_action``.
         max_steps: cap on decisions (``None``: the env's own limits); a capped episode is a timeout.
-        train_seed: the policy's training seed, stored in ``trace.seed``.
+        labels: what the traces carry besides the episode (suite, split, algo, training seed).
         on_step: called with the env after the reset and after every step (e.g. to render frames).
+        on_done: called with each episode as it ends (e.g. to advance a progress bar).
+        record: build the traces (visnav's native vector env); without, only each episode's outcome, return
+            and length (faster; the agent's commands need no recorded discrete action then).
 
     Returns:
-        The episode's trace.
+        One :class:`Episode` per instance, in instance order (``index`` is ``instances[i]``, else ``i``).
     """
-    obs, info = env.reset(seed=seed)
+    n = env.num_envs
+    if len(seeds) != n:
+        raise ValueError(f"expected {n} seeds, got {len(seeds)}")
+    options = {"instances": [int(k) for k in instances]} if instances is not None else None
+    obs, _ = env.reset(seed=[int(s) for s in seeds], options=options)
     agent.reset()
     if expert is not None:
         expert.reset()
     if on_step is not None:
         on_step(env)
-    rec = TraceRecorder()
-    has_value = callable(getattr(agent, "value", None))
-    sensor_range = env.cfg.camera.depth_range
-    pose = info["pose"]
-    driven = 0.0
+    visnav = isinstance(env, VisNavVectorEnv)
+    recorder = _Recorder(env, seeds, labels or TraceLabels()) if visnav and record else None
+    indices = list(instances) if instances is not None else list(range(n))
+    active = np.ones(n, dtype=bool)
+    returns = np.zeros(n)
+    episodes: dict[int, Episode] = {}
     steps = 0
-    while True:
-        corridor = moving_obstacle_in_corridor(env, sensor_range)
-        label = int(expert.act(obs, deterministic=True)) if expert is not None else -1
-        t0 = time.perf_counter()
-        command = agent.act(obs, deterministic=True)
-        latency = time.perf_counter() - t0
-        value = float(agent.value(obs)) if has_value else math.nan  # after act: agents may reuse its forward pass
-        planning = float(getattr(agent, "planning_time_s", math.nan))
-        action = recorded_action(agent, command)
-        obs, reward, term, trunc, info = env.step(command)
+    while active.any():
+        corridor = recorder.corridor(active) if recorder is not None else None
+        labelled = _decide(expert, obs, active).actions if expert is not None and recorder is not None else None
+        decisions = _decide(agent, obs, active, recorder is not None)
+        obs, reward, terminated, truncated, info = env.step(decisions.commands)
+        steps += 1
         if on_step is not None:
             on_step(env)
-        steps += 1
-        driven += math.hypot(info["pose"][0] - pose[0], info["pose"][1] - pose[1])
-        pose = info["pose"]
-        rec.record_step(time=info["sim_time"], x=pose[0], y=pose[1], yaw=pose[2], speed=info["speed"],
-                        yaw_rate=info["yaw_rate"], cte=info["cte"], clearance=info["clearance"], action=action,
-                        reward=reward, route_progress=info["route_progress"], expert_action=label, value=value,
-                        decision_latency_s=latency, planning_latency_s=planning, obstacle_in_corridor=corridor)
-        if term or trunc or (max_steps is not None and steps >= max_steps):
-            break
-    inst = env.instance
-    end = "goal" if info["success"] else "collision" if info["collision"] else (
-        "battery" if info["battery_out"] else "timeout")
-    return rec.finish(
-        success=info["success"], collision=info["collision"], timeout=end == "timeout",
-        collision_kind=collision_category(info["collision_kind"]), route_length=inst.world.route_length,
-        shortest_path_length=inst.world.route_length, path_length_driven=driven,
-        scenario_id=inst.instance_id or "", suite=suite, split=split, seed=train_seed, algo=algo,
-        extra={"end": end, "route_completion": info["route_completion"], "layout_kind": inst.spec.layout_kind,
-               "env_seed": int(seed)},
-    )
+        done = np.asarray(terminated) | np.asarray(truncated)
+        flags = {i: success for i, _, _, success in finished_episodes(info)}
+        capped = max_steps is not None and steps >= max_steps
+        for i in np.flatnonzero(active):
+            returns[i] += float(reward[i])
+            # a visnav episode cut at max_steps is a timeout: not a success
+            trace, success = None, flags.get(int(i), False if visnav and not done[i] else None)
+            if recorder is not None:
+                step = recorder.info(i, info, bool(done[i]))
+                label = int(labelled[i]) if labelled is not None else UNKNOWN_EXPERT_ACTION
+                recorder.record(i, step, float(reward[i]), decisions, label, bool(corridor[i]))
+                if done[i] or capped:
+                    trace = recorder.finish(i, step)
+                    success = trace.success
+            if done[i] or capped:
+                active[i] = False
+                episodes[i] = Episode(indices[i], int(seeds[i]), float(returns[i]), steps, success, trace)
+                if on_done is not None:
+                    on_done(episodes[i])
+    return [episodes[i] for i in range(n)]
 
 
-def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int | None = None, seed: int = 0,
-             algo: str = "agent", expert_factory: AgentFactory | None = None, env_kwargs: dict[str, Any] | None = None,
-             progress: bool = True, on_episode: Callable[[EpisodeTrace], None] | None = None,
-             train_seed: int | None = None, max_steps: int | None = None) -> list[EpisodeTrace]:
+# --------------------------------------------------------------------------- suite selections
+
+
+@dataclass
+class Batch:
+    """Scenarios of a suite selection that share their env options (one vector env)."""
+
+    env_kwargs: dict[str, Any]
+    indices: list[int]
+
+
+def suite_batches(instances: Sequence[SuiteInstance], count: int, env_kwargs: Mapping[str, Any] | None = None
+                  ) -> list[Batch]:
+    """The first ``count`` scenarios of a selection (wrapping around it), in runs that share env options.
+
+    A scenario's options are its own (its group's noise or robot speed) overlaid with ``env_kwargs``.
+    """
+    batches: list[Batch] = []
+    key = None
+    for k in range(count):
+        kwargs = {**instances[k % len(instances)].env_kwargs, **(env_kwargs or {})}
+        this = json.dumps(kwargs, sort_keys=True, default=str)
+        if this != key:
+            batches.append(Batch(kwargs, []))
+            key = this
+        batches[-1].indices.append(k)
+    return batches
+
+
+def suite_vector_env(selection: str, split: str, num_envs: int, env_kwargs: Mapping[str, Any] | None = None,
+                     render_mode: str | None = None) -> VisNavVectorEnv:
+    """A native vector env of ``num_envs`` instances over a suite selection (``SUITE``, ``SUITE/GROUP`` or an id).
+
+    Its ``reset(options={"instances": [k, ...]})`` starts each instance on the ``k``-th scenario of the selection.
+    """
+    kwargs = {k: v for k, v in (env_kwargs or {}).items() if k not in ("suite", "split")}
+    return VisNavVectorEnv(num_envs, layout="suite", render_mode=render_mode, suite=selection, split=split, **kwargs)
+
+
+def _suite_runs(factory: AgentFactory, expert_factory: AgentFactory | None, selection: str, split: str,
+                batch: Batch) -> Iterator[tuple[VisNavVectorEnv, Any, Any, list[int]]]:
+    """``(env, agent, expert, scenario indices)`` for one batch: a batched agent and expert get one vector env
+    for all of it; otherwise each scenario gets its own vector env of one (built and closed in turn)."""
+    env = suite_vector_env(selection, split, len(batch.indices), batch.env_kwargs)
+    try:
+        agent = factory(env)
+        expert = expert_factory(env) if expert_factory is not None else None
+        if is_batched(agent) and (expert is None or is_batched(expert)):
+            yield env, agent, expert, batch.indices
+            return
+    finally:
+        env.close()
+    for k in batch.indices:
+        env = suite_vector_env(selection, split, 1, batch.env_kwargs)
+        try:
+            yield env, factory(env), expert_factory(env) if expert_factory is not None else None, [k]
+        finally:
+            env.close()
+
+
+def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int | None = None,
+             seed: int = EVAL_SEED, algo: str = "agent", expert_factory: AgentFactory | None = None,
+             env_kwargs: dict[str, Any] | None = None, progress: bool = True,
+             on_episode: Callable[[EpisodeTrace], None] | None = None, train_seed: int | None = None,
+             max_steps: int | None = None) -> list[EpisodeTrace]:
     """Evaluate greedily on every instance of ``suite``/``split`` (the first ``episodes`` of them).
 
     Args:
-        agent_factory: builds the agent for an env (called once per env; envs are built per run of
-            instances sharing their ``env_kwargs``). A loaded policy is ``lambda env: agent``, the
-            planner ``PlannerAgent``.
+        agent_factory: builds the agent for a vector env (see the module docstring: a batched agent drives
+            each run of scenarios sharing their env options in one env; a per-observation agent gets one env
+            per scenario). The factory may be called once more than there are envs, to learn the agent's kind.
         suite: ``sim``, ``extreme``, ``robustness`` or ``urban`` (or ``NAME/GROUP``).
         split: ``train`` or ``test``.
         episodes: limit on the number of instances (in suite order).
-        seed: seed of the env's noise stream: episode ``k`` resets with ``seed + k`` (the same noise
-            for every agent), stored in ``trace.extra["env_seed"]``.
+        seed: scenario ``k`` of the selection resets with ``seed + k`` (the same noise for every agent and
+            every batch), stored in ``trace.extra["env_seed"]``.
         algo: label stored in the records.
-        expert_factory: optional expert labeller (e.g. the classical planner).
+        expert_factory: optional expert labeller (e.g. :class:`visnav.eval.planner_agent.BatchPlannerAgent`).
         env_kwargs: extra env options for every episode (e.g. ``width``/``height``).
         progress: show a progress bar.
-        on_episode: called with each finished trace (e.g. to append it to a JSONL file).
+        on_episode: called with each trace, in suite order, once its batch is done (e.g. to append it to a
+            JSONL file).
         train_seed: the policy's training seed, stored in ``trace.seed``; ``None`` takes it from the
             agent's checkpoint metadata (:func:`training_seed`; 0 for agents without one).
         max_steps: cap on decisions per episode (``None``: the env's time limit only); a capped
@@ -266,25 +448,94 @@ def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int 
     Returns:
         One trace per episode, in suite order.
     """
-    specs = episode_specs(suite, split, episodes)
+    instances = get_suite(suite, split)
+    count = len(instances) if episodes is None else min(episodes, len(instances))
     traces: list[EpisodeTrace] = []
-    bar = tqdm(total=len(specs), desc=f"evaluate {algo} on {suite}/{split}", unit="ep", disable=not progress)
-    k = 0
-    for kwargs, instances in _groups(specs):
-        env = suite_env(instances, {**kwargs, **(env_kwargs or {})})
-        try:
-            agent = agent_factory(env)
-            expert = expert_factory(env) if expert_factory is not None else None
+    bar = tqdm(total=count, desc=f"evaluate {algo} on {suite}/{split}", unit="ep", disable=not progress)
+    for batch in suite_batches(instances, count, env_kwargs):
+        for env, agent, expert, indices in _suite_runs(agent_factory, expert_factory, suite, split, batch):
             unit = training_seed(agent) if train_seed is None else int(train_seed)
-            for _ in instances:
-                trace = run_episode(env, agent, expert, algo, seed + k, suite, split, max_steps=max_steps,
-                                    train_seed=unit)
-                traces.append(trace)
+            labels = TraceLabels(suite, split, algo, unit)
+            done = run_batch(env, agent, [seed + k for k in indices], indices, expert=expert, max_steps=max_steps,
+                             labels=labels, on_done=lambda _: bar.update(1))
+            for ep in done:
+                traces.append(ep.trace)
                 if on_episode is not None:
-                    on_episode(trace)
-                k += 1
-                bar.update(1)
-        finally:
-            env.close()
+                    on_episode(ep.trace)
     bar.close()
     return traces
+
+
+# --------------------------------------------------------------------------- training-time evaluation
+
+
+class Evaluator:
+    """Greedy evaluation of an action function on ``episodes`` held-out scenarios, envs kept between calls.
+
+    Scenario ``k`` is reset with ``seed + k``. On the suite env it is the ``k``-th scenario of
+    ``env_kwargs["suite"]`` / ``["split"]`` (wrapping around the selection), with its group's env options,
+    exactly as :func:`evaluate` runs it; on another visnav env instance ``k`` draws its scenario from its
+    seed; both run on the native vector env and record traces. Other Gymnasium envs run on
+    :func:`~visnav.algos.envs.make_vector_env` (``vectorization``) and give returns and lengths only.
+
+    Args:
+        env_id: env to evaluate on.
+        env_kwargs: its options (e.g. the suite's ``split: test``).
+        episodes: number of scenarios (one episode each).
+        seed: reset seed of scenario 0.
+        vectorization: for non-visnav envs, as :func:`~visnav.algos.envs.make_vector_env`.
+        max_steps: cap on decisions per episode (a safety net for envs without a time limit).
+    """
+
+    def __init__(self, env_id: str, env_kwargs: Mapping[str, Any], episodes: int, seed: int = EVAL_SEED,
+                 vectorization: str = "auto", max_steps: int | None = 100_000) -> None:
+        self.env_id = resolve_env_id(env_id)
+        self.env_kwargs, self.episodes, self.seed, self.max_steps = dict(env_kwargs), episodes, seed, max_steps
+        self.vectorization = vectorization
+        self._envs: list[tuple[VectorEnv, list[int] | None]] = []
+
+    def _build(self) -> list[tuple[VectorEnv, list[int] | None]]:
+        kwargs = dict(self.env_kwargs)
+        if self.env_id == SUITE_ENV:
+            selection, split = kwargs.pop("suite", "train_test"), kwargs.pop("split", "train")
+            batches = suite_batches(select_instances(selection, split), self.episodes, kwargs)
+            return [(suite_vector_env(selection, split, len(b.indices), b.env_kwargs), b.indices) for b in batches]
+        mode = "native" if is_visnav(self.env_id) else self.vectorization  # native: the records need the sim
+        return [(make_vector_env(self.env_id, self.episodes, kwargs, mode), None)]
+
+    def run(self, agent: Any, record: bool = False) -> list[Episode]:
+        """Every scenario's episode under ``agent`` (either kind, see the module docstring), in scenario order;
+        with ``record``, with its trace (visnav envs)."""
+        if not self._envs:
+            self._envs = self._build()
+        out: list[Episode] = []
+        for env, indices in self._envs:
+            seeds = [self.seed + k for k in (indices if indices is not None else range(env.num_envs))]
+            out += run_batch(env, agent, seeds, indices, max_steps=self.max_steps, record=record)
+        return out
+
+    def __call__(self, act: Callable[[Any], np.ndarray]) -> dict[str, float]:
+        """Evaluates ``act`` (batched observation → commands).
+
+        Returns:
+            ``success_rate`` (NaN when the env reports no success flag), ``episodic_return``,
+            ``episodic_length`` (means over the scenarios).
+        """
+        return summarize(self.run(ActAgent(act)))
+
+    def close(self) -> None:
+        """Closes the envs."""
+        for env, _ in self._envs:
+            env.close()
+        self._envs = []
+
+
+def summarize(episodes: Sequence[Episode]) -> dict[str, float]:
+    """``success_rate`` (over the episodes with a success flag; NaN without any), ``episodic_return`` and
+    ``episodic_length`` (means)."""
+    flags = [e.success for e in episodes if e.success is not None]
+    return {
+        "success_rate": float(np.mean(flags)) if flags else math.nan,
+        "episodic_return": float(np.mean([e.episode_return for e in episodes])) if episodes else math.nan,
+        "episodic_length": float(np.mean([e.length for e in episodes])) if episodes else math.nan,
+    }
