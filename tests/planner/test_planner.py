@@ -18,11 +18,9 @@ from visnav.planner import (
     LocalPlannerConfig,
     PlannerAgent,
     PlannerConfig,
-    is_deadlocked,
 )
-from visnav.planner.agent import run_planner
 from visnav.planner.maps import build_planning_map, descend, sample_grid
-from visnav.planner.search import _shift_plan, action_costs_of, candidate_sequences, expert_action
+from visnav.planner.search import _shift_plan, action_costs_of, candidate_sequences
 from visnav.sim import kernels as K
 from visnav.sim import world as W
 from visnav.sim.scenarios import ScenarioSpec, generate
@@ -114,13 +112,13 @@ def test_planner_avoids_a_box_on_an_empty_road(make_world_env):
     assert agent.planner.planning_time_stats()["planning_time_ms_median"] < 10.0
 
 
-def test_works_from_a_simulator_and_index_and_labels_a_vector_env():
+def test_works_from_a_simulator_and_index_and_drives_a_vector_env():
     venv = gym.make_vec("VisNav-Curve-v0", num_envs=3, vectorization_mode="vector_entry_point", width=32, height=32)
     venv.reset(seed=5)
     sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
-    expert = BatchPlanner()
+    batch = BatchPlanner()
     for _ in range(30):
-        actions = expert.actions(sim)
+        actions = batch.actions(sim)
         assert actions.shape == (3,) and actions.min() >= 0 and actions.max() <= 5
         venv.step(actions)
     single = ClassicalPlanner()
@@ -131,15 +129,14 @@ def test_works_from_a_simulator_and_index_and_labels_a_vector_env():
     venv.close()
 
 
-def test_memoryless_planner_decides_from_the_state_alone():
-    # Drive with random actions; at every state a planner that has labelled the whole trajectory and a
-    # fresh one give the same action and per-action costs when memoryless, and (at some states) not when
-    # the planner keeps its hysteresis.
+def test_planner_without_hysteresis_decides_from_the_state_alone():
+    # Drive with random actions; at every state a planner that has decided along the whole trajectory and a
+    # fresh one give the same action and per-action costs without switch cost and warm start, and (at some
+    # states) not when the planner keeps its hysteresis.
     venv = gym.make_vec("VisNav-Curve-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32, height=32)
     venv.reset(seed=4)
     sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
-    config = PlannerConfig().memoryless()
-    assert config.local.switch_cost == 0.0 and not config.local.warm_start
+    config = PlannerConfig(local=LocalPlannerConfig(switch_cost=0.0, warm_start=False))
     running, running_hyst = ClassicalPlanner(config), ClassicalPlanner()
     running.reset(sim, 0)
     running_hyst.reset(sim, 0)
@@ -161,81 +158,14 @@ def test_memoryless_planner_decides_from_the_state_alone():
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 5), st.floats(0.0, 1200.0)), min_size=1, max_size=60),
-       st.floats(0.01, 5.0))
-def test_soft_action_costs_lie_between_the_cheapest_and_the_mean(rows, temperature):
+@given(st.lists(st.tuples(st.integers(0, 5), st.floats(0.0, 1200.0)), min_size=1, max_size=60))
+def test_action_costs_are_the_cheapest_candidate_of_each_first_action(rows):
     first = np.array([a for a, _ in rows])
     total = np.array([c for _, c in rows])
-    cheapest = action_costs_of(first, total)
-    soft = action_costs_of(first, total, temperature)
+    costs = action_costs_of(first, total)
     for action in range(6):
-        costs = total[first == action]
-        if costs.size == 0:
-            assert cheapest[action] == np.inf and soft[action] == np.inf
-            continue
-        assert cheapest[action] == costs.min()
-        assert costs.min() - 1e-9 <= soft[action] <= costs.mean() + 1e-6
-        # the soft minimum exceeds the cheapest by at most T·log(n): one cheap continuation among n
-        assert soft[action] <= costs.min() + temperature * np.log(costs.size) + 1e-6
-
-
-def test_soft_action_costs_price_a_first_action_by_how_many_continuations_keep_it_safe():
-    # straight (2): one safe continuation of three; the slight turn (1): three of three, 0.05 dearer each.
-    first = np.array([2, 2, 2, 1, 1, 1])
-    total = np.array([0.0, 1000.0, 1000.0, 0.05, 0.05, 0.05])
-    cheapest = action_costs_of(first, total)
-    assert cheapest[2] < cheapest[1]
-    soft = action_costs_of(first, total, 0.3)
-    np.testing.assert_allclose(soft[2], 0.3 * np.log(3.0), rtol=1e-9)
-    np.testing.assert_allclose(soft[1], 0.05, rtol=1e-9)
-    assert soft[1] < soft[2]
-    assert np.all(np.isinf(soft[[0, 3, 4, 5]]))
-
-
-def test_continuation_temperature_changes_the_labels_not_the_driving():
-    venv = gym.make_vec("VisNav-Curve-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32, height=32)
-    venv.reset(seed=4)
-    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
-    soft_config = PlannerConfig(local=LocalPlannerConfig(continuation_temperature=0.3))
-    usual, soft = ClassicalPlanner(), ClassicalPlanner(soft_config)
-    usual.reset(sim, 0)
-    soft.reset(sim, 0)
-    raised = 0
-    for _ in range(40):
-        action = usual.act(sim, 0)
-        assert soft.act(sim, 0) == action
-        assert np.isfinite(soft.last_action_costs).all()
-        assert np.all(soft.last_action_costs >= usual.last_action_costs - 1e-9)
-        raised += np.ptp(soft.last_action_costs - usual.last_action_costs) > 1e-3
-        venv.step(np.array([action]))
-    assert raised > 10
-    venv.close()
-    with pytest.raises(ValueError, match="continuation_temperature"):
-        LocalPlannerConfig(continuation_temperature=-0.1)
-
-
-def test_expert_action_convenience_is_deterministic():
-    env = gym.make("VisNav-Dense-v0", width=32, height=32)
-    env.reset(seed=3)
-    first = [expert_action(env.unwrapped)]
-    for _ in range(20):
-        env.step(first[-1])
-        first.append(expert_action(env.unwrapped))
-    env.reset(seed=3)
-    again = [expert_action(env.unwrapped)]
-    for _ in range(20):
-        env.step(again[-1])
-        again.append(expert_action(env.unwrapped))
-    assert first == again
-    env.close()
-
-
-def test_run_planner_writes_a_run_dir(tmp_path):
-    result = run_planner("VisNav-Straight-v0", 2, 0, tmp_path / "run")
-    assert result["episodes"] == 2 and 0.0 <= result["success_rate"] <= 1.0
-    assert {"planning_time_ms_median", "planning_time_ms_p95", "collision_rate"} <= set(result)
-    for name in ("episodes.csv", "summary.json", "config.json"):
-        assert (tmp_path / "run" / name).exists()
+        starting = total[first == action]
+        assert costs[action] == (starting.min() if starting.size else np.inf)
 
 
 @pytest.mark.parametrize("env_id,kwargs,seeds", LAYOUT_CASES, ids=[c[0] for c in LAYOUT_CASES])
@@ -251,11 +181,11 @@ def test_success_rate_per_layout(env_id, kwargs, seeds):
             if terminated or truncated:
                 break
         assert not info["collision"], f"{env_id} seed {seed}: collision with {info['collision_kind']}"
-        outcomes[seed] = "success" if info["success"] else "deadlock" if is_deadlocked(env) else "timeout"
+        outcomes[seed] = bool(info["success"])
     env.close()
-    failures = {s: o for s, o in outcomes.items() if o != "success"}
-    rate = 1.0 - len(failures) / len(outcomes)
-    assert rate >= SUCCESS_BAR, f"{env_id}: success {rate:.0%} < {SUCCESS_BAR:.0%}, failed seeds {failures}"
+    failed = [seed for seed, success in outcomes.items() if not success]
+    rate = 1.0 - len(failed) / len(outcomes)
+    assert rate >= SUCCESS_BAR, f"{env_id}: success {rate:.0%} < {SUCCESS_BAR:.0%}, timed out: seeds {failed}"
 
 
 @pytest.mark.slow
@@ -270,76 +200,3 @@ def test_nsr_on_the_sim_test_split():
     nsr = aggregate_metrics(traces)["nsr"]
     failed = [(t.scenario_id, t.extra["end"]) for t in traces if not t.success]
     assert nsr >= 100.0 * SUCCESS_BAR, f"sim/test NSR {nsr:.1f} % < {SUCCESS_BAR:.0%}, failed {failed}"
-
-
-def test_train_cli_runs_the_planner(tmp_path):
-    """``visnav train --algo planner`` learns nothing: it drives held-out episodes into a run dir."""
-    import json
-
-    from visnav.cli import main
-
-    out = tmp_path / "planner"
-    assert main(["train", "--algo", "planner", "--env", "VisNav-Curve-v0", "--out", str(out), "--set",
-                 "eval_episodes=3", "--no-progress"]) == 0
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["episodes"] == 3 and summary["success_rate"] == 1.0
-    assert (out / "episodes.csv").read_text().count("\n") == 4
-
-
-def test_agent_fov_keeps_only_the_agents_the_camera_could_see():
-    """With ``agent_fov_deg`` the planner ignores moving agents wholly outside that angle of its heading."""
-    venv = gym.make_vec("VisNav-Straight-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32,
-                        height=32, n_dynamic=3)
-    venv.reset(seed=2)
-    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
-    wb = sim.worlds
-    n = int(wb.obs_n[0])
-    moving = np.flatnonzero((wb.dynamics[0, :n, W.DYN_MODE] != W.MODE_STATIC) & (wb.obstacles[0, :n, W.OBS_ACTIVE] != 0)
-                            & (wb.obstacles[0, :n, W.OBS_COLLIDES] != 0))
-    assert len(moving) >= 3
-    x, y, yaw = sim.robot[0, K.R_X], sim.robot[0, K.R_Y], sim.robot[0, K.R_YAW]
-    radius = np.hypot(wb.obstacles[0, moving, W.OBS_HL], wb.obstacles[0, moving, W.OBS_HW])
-    distance = 4.0
-    # bearings of each agent's centre: ahead; just inside the 45° edge by its angular half-extent; beyond it
-    edge = np.degrees(np.arcsin(radius[1] / distance))
-    bearings = np.radians([0.0, 45.0 + edge - 1.0, 45.0 + np.degrees(np.arcsin(radius[2] / distance)) + 1.0])
-    for agent, bearing in zip(moving[:3], bearings, strict=True):
-        wb.obstacles[0, agent, W.OBS_X] = x + distance * np.cos(yaw + bearing)
-        wb.obstacles[0, agent, W.OBS_Y] = y + distance * np.sin(yaw + bearing)
-    for agent in moving[3:]:  # others far away
-        wb.obstacles[0, agent, W.OBS_X] = x + 500.0
-
-    def seen(fov: float) -> set[tuple[float, float]]:
-        planner = ClassicalPlanner(PlannerConfig(local=LocalPlannerConfig(agent_fov_deg=fov)))
-        planner.reset(sim, 0)
-        agents, _ = planner._nearby_agents(x, y)
-        return {(round(a[W.OBS_X], 6), round(a[W.OBS_Y], 6)) for a in agents}
-
-    position = {int(a): (round(wb.obstacles[0, a, W.OBS_X], 6), round(wb.obstacles[0, a, W.OBS_Y], 6))
-                for a in moving[:3]}
-    assert seen(360.0) == set(position.values())
-    assert seen(90.0) == {position[int(moving[0])], position[int(moving[1])]}
-    assert seen(30.0) == {position[int(moving[0])]}
-    venv.close()
-    with pytest.raises(ValueError, match="agent_fov_deg"):
-        LocalPlannerConfig(agent_fov_deg=0.0)
-
-
-def test_agents_predicted_standing_without_agent_motion():
-    """``agent_motion=False`` hands the rollout the agents with speed 0 and leaves the simulator's agents alone."""
-    venv = gym.make_vec("VisNav-Straight-v0", num_envs=1, vectorization_mode="vector_entry_point", width=32,
-                        height=32, n_dynamic=3)
-    venv.reset(seed=2)
-    sim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
-    x, y = sim.robot[0, K.R_X], sim.robot[0, K.R_Y]
-    moving, standing = ClassicalPlanner(), ClassicalPlanner(PlannerConfig(local=LocalPlannerConfig(agent_motion=False)))
-    moving.reset(sim, 0)
-    standing.reset(sim, 0)
-    agents, dyn = moving._nearby_agents(x, y)
-    same_agents, still = standing._nearby_agents(x, y)
-    assert len(agents) >= 1 and np.any(dyn[:, W.DYN_SPEED] > 0.0)
-    np.testing.assert_array_equal(agents, same_agents)
-    np.testing.assert_array_equal(still[:, W.DYN_SPEED], 0.0)
-    np.testing.assert_array_equal(np.delete(still, W.DYN_SPEED, axis=1), np.delete(dyn, W.DYN_SPEED, axis=1))
-    assert np.any(sim.worlds.dynamics[0, : sim.worlds.obs_n[0], W.DYN_SPEED] > 0.0)
-    venv.close()

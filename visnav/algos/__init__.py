@@ -7,8 +7,6 @@ heavy imports so that the CLI can list the algorithms cheaply.
 
 from __future__ import annotations
 
-import importlib.util
-
 #: algorithm name → module in visnav.algos
 ALGORITHMS = {
     "improved-reinforce": "visnav.algos.improved_reinforce",
@@ -19,15 +17,11 @@ ALGORITHMS = {
     "dqn": "visnav.algos.dqn",
     "transformer-ppo": "visnav.algos.transformer_ppo",
 }
-PLANNER_MODULE = "visnav.planner.agent"
 
 
 def available_algorithms() -> list[str]:
-    """Names ``visnav train --algo`` accepts (``planner`` when :mod:`visnav.planner.agent` exists)."""
-    names = list(ALGORITHMS)
-    if importlib.util.find_spec(PLANNER_MODULE) is not None:
-        names.append("planner")
-    return names
+    """Names ``visnav train --algo`` accepts."""
+    return list(ALGORITHMS)
 
 
-__all__ = ["ALGORITHMS", "PLANNER_MODULE", "available_algorithms"]
+__all__ = ["ALGORITHMS", "available_algorithms"]

@@ -5,7 +5,7 @@ discrete action by a dynamic-window search over forward-simulated action sequenc
 nothing; ``visnav evaluate --planner`` runs it as an agent.
 """
 
-from visnav.planner.agent import PlannerAgent, is_deadlocked
+from visnav.planner.agent import PlannerAgent
 from visnav.planner.batch import BatchPlanner
 from visnav.planner.config import LocalPlannerConfig, MapConfig, PlannerConfig
 from visnav.planner.search import ClassicalPlanner, planning_time_stats
@@ -17,6 +17,5 @@ __all__ = [
     "MapConfig",
     "PlannerAgent",
     "PlannerConfig",
-    "is_deadlocked",
     "planning_time_stats",
 ]

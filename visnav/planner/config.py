@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,22 +51,7 @@ class LocalPlannerConfig:
         steer_cost: cost per 30° of steering of the first action.
         warm_start: add the previous decision's plan, shifted by one step, to the candidates.
             With ``switch_cost`` 0 and no warm start a decision depends on the current state only
-            (no hysteresis), which is what an imitation label should be.
-        continuation_temperature: how :attr:`ClassicalPlanner.last_action_costs` prices a first action
-            from the candidates that start with it: 0 = the cheapest (what the planner drives, since it
-            will go on with its own best continuation); > 0 = their soft minimum at this temperature
-            (cost units), ``m − T·log(mean(exp(−(c − m) / T)))``, the cost under a Boltzmann choice among
-            the continuations (a soft Bellman backup). It prices a first action that only an exact
-            follow-up rescues above one that many follow-ups keep safe, which is what an imitation label
-            for a learner that does not plan ahead should say. The planner's own decisions do not change.
-        agent_fov_deg: moving agents are considered only while some part of them lies within this
-            horizontal angle centred on the robot's heading (≥ 360 = all of them, the privileged planner).
-            The forward camera's 90° is what a reactive camera policy sees: with it the planner's
-            decisions depend only on agents the learner could see, for labels a camera policy can fit.
-            Occlusion is not modelled.
-        agent_motion: predict the moving agents along their tracks at their speeds (the privileged
-            planner). False: they are predicted to stand where they are (speed 0), which is all one
-            camera frame shows of them; a diagnostic of what a single-frame policy can know.
+            (no hysteresis).
     """
 
     horizon_s: float = 2.67
@@ -95,15 +80,6 @@ class LocalPlannerConfig:
     switch_cost: float = 0.05
     steer_cost: float = 0.02
     warm_start: bool = True
-    continuation_temperature: float = 0.0
-    agent_fov_deg: float = 360.0
-    agent_motion: bool = True
-
-    def __post_init__(self) -> None:
-        if not self.continuation_temperature >= 0.0:
-            raise ValueError(f"continuation_temperature must be >= 0, got {self.continuation_temperature}")
-        if not self.agent_fov_deg > 0.0:
-            raise ValueError(f"agent_fov_deg must be > 0, got {self.agent_fov_deg}")
 
     def cost_vector(self) -> np.ndarray:
         """The parameter vector of :func:`~visnav.planner.rollout.evaluate_sequences`."""
@@ -138,15 +114,13 @@ class LocalPlannerConfig:
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Attributes:
+    """The classical planner's settings.
+
+    Attributes:
         map: cost model of the global cost-to-go field.
         local: the local planner's search and costs.
     """
 
     map: MapConfig = field(default_factory=MapConfig)
     local: LocalPlannerConfig = field(default_factory=LocalPlannerConfig)
-
-    def memoryless(self) -> PlannerConfig:
-        """The same planner without hysteresis (no switch cost, no warm-started plan)."""
-        return replace(self, local=replace(self.local, switch_cost=0.0, warm_start=False))
 

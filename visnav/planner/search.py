@@ -23,15 +23,13 @@ from __future__ import annotations
 import itertools
 import time
 import weakref
-from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from visnav.planner import rollout as RO
-from visnav.planner.config import MapConfig, PlannerConfig
-from visnav.planner.maps import PlanningMap, build_planning_map, descend
+from visnav.planner.config import PlannerConfig
+from visnav.planner.maps import MapConfig, PlanningMap, build_planning_map, descend
 from visnav.planner.rollout import STATE_COLS, choose, evaluate_sequences
 from visnav.sim import kernels as K
 from visnav.sim import world as W
@@ -39,29 +37,6 @@ from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION, discrete_wheel_tabl
 from visnav.sim.simulator import BatchSimulator
 
 N_ACTIONS = 6
-
-
-@dataclass(frozen=True)
-class DecisionSnapshot:
-    """A decision's inputs (:meth:`ClassicalPlanner.snapshot`), to price other continuations later.
-
-    Attributes:
-        state: (STATE_COLS,) the robot's rollout state.
-        agents, dynamics: the moving agents the decision considered.
-        standing: whether the robot stood (creep candidates).
-        prev_action: the action its switch cost compared against.
-        world, planning_map, params, goal: the episode's world, its planning map, cost parameters and goal.
-    """
-
-    state: np.ndarray
-    agents: np.ndarray
-    dynamics: np.ndarray
-    standing: bool
-    prev_action: int
-    world: W.World
-    planning_map: PlanningMap
-    params: np.ndarray
-    goal: np.ndarray
 
 
 class _MapCache:
@@ -148,8 +123,7 @@ class ClassicalPlanner:
         last_costs: costs of the candidates at the last decision.
         last_action_costs: (6,) the cost of each first action at the last decision: its cheapest
             candidate's (the chosen action's is exact; the others are lower bounds where the trap check did
-            not reach them), or their soft minimum (``continuation_temperature``). Their softmax gives
-            imitation targets that rank every action, not just the best.
+            not reach them). It ranks every action, not just the chosen one.
     """
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
@@ -176,9 +150,6 @@ class ClassicalPlanner:
         self._wheel_table = np.zeros((N_ACTIONS, 2))
         self._candidates: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
         self._plan: tuple[np.ndarray, np.ndarray] | None = None
-        self._decision: tuple[np.ndarray, np.ndarray, bool, int] | None = None
-        self._continuations: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray]] = {}
-        self._horizon_steps = 0
 
     # -- binding -----------------------------------------------------------------------------
     def reset(self, target: Any, index: int = 0) -> None:
@@ -202,8 +173,6 @@ class ClassicalPlanner:
         self._trapped = np.zeros(n_max)
         self._end = np.zeros((n_max, STATE_COLS + 1))
         self._escape = local.escape_sequences(sim.robot_cfg.decision_hz)
-        self._horizon_steps = horizon_steps
-        self._continuations = {}
         self._start_episode()
 
     def _cost_params(self, sim: BatchSimulator) -> np.ndarray:
@@ -271,7 +240,6 @@ class ClassicalPlanner:
         state[RO.S_PROX] = robot[K.R_PROX]
         agents, dyn = self._nearby_agents(robot[K.R_X], robot[K.R_Y])
         standing = abs(robot[K.R_VL] + robot[K.R_VR]) < 2.0 * cfg.creep_speed
-        self._decision = (agents, dyn, bool(standing), self._prev_action)
         sequences, segments = self._candidates[bool(standing)]
         n_cand = len(sequences)
         shifted = _shift_plan(self._plan) if self._plan is not None else None
@@ -286,111 +254,38 @@ class ClassicalPlanner:
                                           robot[K.R_X], robot[K.R_Y], robot[K.R_YAW], offset,
                                           self._params[RO.C_KAPPA_15], self._params[RO.C_KAPPA_30])
         wb = sim.worlds
-        total, best = self._price(
-            state, sequences, segments, first, agents, dyn, wb.tracks[i], wb.track_n[i], pmap, wb.goal[i],
-            self._params, self._prev_action, self._cost[:n_cand], self._hit[:n_cand], self._trapped[:n_cand],
-            self._end[:n_cand])
+        goal, cost, end = wb.goal[i], self._cost[:n_cand], self._end[:n_cand]
+        evaluate_sequences(
+            state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents), wb.tracks[i],
+            wb.track_n[i], pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell,
+            pmap.cost_to_go, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, pmap.lookahead, goal,
+            self._params, cost, self._hit[:n_cand], end,
+        )
+        total = cost + cfg.switch_cost * (first != self._prev_action)
+        total += cfg.steer_cost * np.abs(ACTION_STEER_DEG[first]) / 30.0
+        best = int(choose(total, end, sim.phys, self._wheel_table, self._escape[0], self._escape[1],
+                          pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell,
+                          pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, goal,
+                          self._params, self._trapped[:n_cand]))
         self.last_costs = total
-        self.last_action_costs[:] = action_costs_of(first, total, cfg.continuation_temperature)
+        self.last_action_costs[:] = action_costs_of(first, total)
         self._plan = (sequences[best].copy(), segments[best].copy())
         if first[best] != sequences[best, 0] or not cfg.warm_start:
             self._plan = None  # a pursuit segment is re-planned from scratch
         return int(first[best])
 
-    def snapshot(self) -> DecisionSnapshot:
-        """What :meth:`continuation_cost` needs of the last decision's state, kept after the simulator
-        moves on (also past the end of the episode)."""
-        if self._decision is None:
-            raise RuntimeError("call act() first")
-        agents, dyn, standing, prev_action = self._decision
-        return DecisionSnapshot(self._state.copy(), agents, dyn, standing, prev_action, self._world, self._map,
-                                self._params, self._sim.worlds.goal[self._index].copy())
-
-    def continuation_cost(self, actions: Sequence[int], snapshot: DecisionSnapshot | None = None) -> float:
-        """The cost of driving ``actions`` (one per decision step) from a decision's state, then the best of
-        the planner's usual continuations (the same candidates, costs and recoverability check as a decision
-        whose first segment is this prefix).
-
-        It prices a first action by what an agent other than the planner does next: ``[a] * k`` is ``a``
-        held k steps (a learner that puts off a correction), the actions a learner actually drove after
-        that state give its cost under the learner's own continuation (AggreVaTe's cost-to-go of the
-        learner, with the planner taking over after the prefix).
-
-        Args:
-            actions: the prefix, first action first (values 0–5); cut to the horizon less 2 steps.
-            snapshot: the decision (:meth:`snapshot`); None = the last one, before the simulator steps.
-        """
-        snap = self.snapshot() if snapshot is None else snapshot
-        prefix = np.asarray(actions, dtype=np.int64).reshape(-1)
-        if prefix.size == 0 or prefix.min() < 0 or prefix.max() >= N_ACTIONS:
-            raise ValueError(f"actions must be a non-empty sequence of values in 0..{N_ACTIONS - 1}, got {prefix}")
-        sim, i, cfg = self._sim, self._index, self.config.local
-        prefix = prefix[: max(1, self._horizon_steps - 2)]
-        key = (int(prefix[0]), len(prefix), snap.standing)
-        if key not in self._continuations:
-            codes, steps = candidate_sequences(self._horizon_steps, len(prefix), cfg.second_steps, snap.standing)
-            keep = codes[:, 0] == prefix[0]
-            self._continuations[key] = (codes[keep, 1:], steps[keep, 1:])
-        tail_codes, tail_steps = self._continuations[key]
-        n = len(tail_codes)
-        sequences = np.concatenate([np.broadcast_to(prefix, (n, len(prefix))), tail_codes], axis=1)
-        segments = np.concatenate([np.ones((n, len(prefix)), dtype=np.int64), tail_steps], axis=1)
-        wb = sim.worlds
-        if wb.worlds[i] is snap.world:
-            tracks, track_n = wb.tracks[i], wb.track_n[i]
-        else:  # the episode has ended since: rebuild the agents' tracks of that world
-            tracks, track_n = W.track_table(snap.world)
-        total, best = self._price(
-            snap.state, sequences, segments, np.full(n, prefix[0]), snap.agents, snap.dynamics, tracks, track_n,
-            snap.planning_map, snap.goal, snap.params, snap.prev_action, np.zeros(n), np.zeros(n), np.zeros(n),
-            np.zeros((n, STATE_COLS + 1)))
-        return float(total[best])
-
-    def _price(self, state: np.ndarray, sequences: np.ndarray, segments: np.ndarray, first: np.ndarray,
-               agents: np.ndarray, dyn: np.ndarray, tracks: np.ndarray, track_n: np.ndarray, pmap: PlanningMap,
-               goal: np.ndarray, params: np.ndarray, prev_action: int, cost: np.ndarray, hit: np.ndarray,
-               trapped: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, int]:
-        """``(total, best)``: every candidate's cost from ``state`` (forward simulation, then the switch and
-        steering terms of its ``first`` action against ``prev_action``, then the recoverability check) and
-        the index of the cheapest. ``cost``/``hit``/``trapped``/``end`` are the (C,) / (C, ·) work arrays."""
-        sim, cfg = self._sim, self.config.local
-        evaluate_sequences(
-            state, sim.phys, self._wheel_table, sequences, segments, agents, dyn, len(agents), tracks, track_n,
-            pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell, pmap.cost_to_go,
-            pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, pmap.lookahead, goal, params, cost, hit, end,
-        )
-        total = cost + cfg.switch_cost * (first != prev_action)
-        total += cfg.steer_cost * np.abs(ACTION_STEER_DEG[first]) / 30.0
-        best = int(choose(total, end, sim.phys, self._wheel_table, self._escape[0], self._escape[1],
-                          pmap.kerb_clearance, pmap.static_clearance, pmap.origin[0], pmap.origin[1], pmap.cell,
-                          pmap.lookahead, pmap.cost_origin[0], pmap.cost_origin[1], pmap.cost_cell, goal, params,
-                          trapped))
-        return total, best
-
     def _nearby_agents(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """The moving agents (obstacle rows, motion rows) that can reach the robot within the horizon."""
         wb, i = self._sim.worlds, self._index
         n = int(wb.obs_n[i])
         obs = wb.obstacles[i, :n]
         dyn = wb.dynamics[i, :n]
         # an agent matters when it can come within reach during the horizon
         reach = self._horizon_s * (self._sim.robot_cfg.v_ref + np.abs(dyn[:, W.DYN_SPEED])) + obs[:, W.OBS_HL] + 1.5
-        dx, dy = obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y
-        dist = np.hypot(dx, dy)
-        near = dist < np.minimum(reach, self.config.local.agent_reach)
+        near = np.hypot(obs[:, W.OBS_X] - x, obs[:, W.OBS_Y] - y) < np.minimum(reach, self.config.local.agent_reach)
         keep = (dyn[:, W.DYN_MODE] != W.MODE_STATIC) & (obs[:, W.OBS_ACTIVE] != 0) & (obs[:, W.OBS_COLLIDES] != 0)
         keep &= near
-        fov = self.config.local.agent_fov_deg
-        if fov < 360.0:
-            yaw = self._sim.robot[self._index, K.R_YAW]
-            bearing = np.abs((np.arctan2(dy, dx) - yaw + np.pi) % (2.0 * np.pi) - np.pi)
-            # the agent's angular half-extent, from its bounding radius (inside it: always seen)
-            radius = np.hypot(obs[:, W.OBS_HL], obs[:, W.OBS_HW])
-            half_extent = np.arcsin(np.clip(radius / np.maximum(dist, 1e-9), 0.0, 1.0))
-            keep &= bearing - half_extent <= np.radians(0.5 * fov)
-        dyn = np.ascontiguousarray(dyn[keep])
-        if not self.config.local.agent_motion:
-            dyn[:, W.DYN_SPEED] = 0.0
-        return np.ascontiguousarray(obs[keep]), dyn
+        return np.ascontiguousarray(obs[keep]), np.ascontiguousarray(dyn[keep])
 
     # -- introspection -----------------------------------------------------------------------
     @property
@@ -422,22 +317,15 @@ class ClassicalPlanner:
         return planning_time_stats(self.planning_times)
 
 
-def action_costs_of(first: np.ndarray, total: np.ndarray, temperature: float = 0.0) -> np.ndarray:
-    """(6,) the cost of each first action over the candidates that start with it (inf where none does).
+def action_costs_of(first: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """(6,) the cost of each first action: its cheapest candidate's (inf where no candidate starts with it).
 
     Args:
         first: (C,) every candidate's first action.
         total: (C,) its cost.
-        temperature: 0 = the cheapest candidate's cost; > 0 = the soft minimum
-            (:attr:`LocalPlannerConfig.continuation_temperature`).
     """
     costs = np.full(N_ACTIONS, np.inf)
     np.minimum.at(costs, first, total)
-    if temperature <= 0.0:
-        return costs
-    for action in np.flatnonzero(np.isfinite(costs)):
-        excess = total[first == action] - costs[action]
-        costs[action] -= temperature * np.log(np.mean(np.exp(-excess / temperature)))
     return costs
 
 
@@ -464,23 +352,3 @@ def planning_time_stats(times: list[float] | np.ndarray) -> dict[str, float]:
     ms = np.asarray(times) * 1e3
     return {"planning_time_ms_median": float(np.median(ms)), "planning_time_ms_p95": float(np.percentile(ms, 95)),
             "planning_time_ms_max": float(ms.max())}
-
-
-_EXPERTS: dict[int, tuple[weakref.ref, ClassicalPlanner]] = {}
-
-
-def expert_action(env: Any) -> int:
-    """The classical planner's action for ``env``'s current state (one planner per env, kept
-    between calls so its per-episode state and map cache are reused)."""
-    sim, _ = _simulator_of(env, 0)
-    hit = _EXPERTS.get(id(sim))
-    if hit is None or hit[0]() is not sim:
-        planner = ClassicalPlanner()
-        planner.reset(sim, 0)
-        _EXPERTS[id(sim)] = (weakref.ref(sim), planner)
-        for key in [k for k, (ref, _) in _EXPERTS.items() if ref() is None]:
-            del _EXPERTS[key]
-    else:
-        planner = hit[1]
-    return planner.act(sim, 0)
-
