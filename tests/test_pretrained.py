@@ -1,4 +1,4 @@
-"""The shipped pretrained policy: present, small, trained by the recipe in configs/, usable everywhere."""
+"""The shipped pretrained policy: present, small, trained by the shipped recipe, usable everywhere."""
 
 from __future__ import annotations
 
@@ -11,9 +11,7 @@ import pytest
 
 import visnav
 from visnav.config import load_yaml
-from visnav.pretrained import PRETRAINED_DIR, pretrained_checkpoint
-
-RECIPE = PRETRAINED_DIR.parent.parent.parent / "configs" / "pretrained.yaml"
+from visnav.pretrained import pretrained_checkpoint, recipe_path
 
 
 def test_pretrained_is_shipped_small_and_documented():
@@ -22,12 +20,12 @@ def test_pretrained_is_shipped_small_and_documented():
     assert len(weights) == 1
     assert weights[0].stat().st_size <= 1_000_000  # SPEC §7: ≤ 1 MB of weights after pruning
     card = (folder / "MODEL_CARD.md").read_text()
-    assert "configs/pretrained.yaml" in card and "NSR" in card
+    assert "recipe.yaml" in card and "NSR" in card
 
 
-def test_pretrained_was_trained_by_the_recipe_in_configs():
+def test_pretrained_was_trained_by_the_shipped_recipe():
     meta = json.loads(sorted(pretrained_checkpoint().glob("step_*.json"))[0].read_text())
-    recipe = load_yaml(RECIPE)
+    recipe = load_yaml(recipe_path())
     trained = meta["config"]
     for key, value in recipe.items():
         if key != "seed":

@@ -1,7 +1,9 @@
 """The pretrained policy shipped with visnav (``visnav.load_agent("pretrained")``, ``--pretrained``).
 
-It lives in ``visnav/assets/pretrained/``: one checkpoint (``step_*.safetensors`` + ``.json``, the
-format of :mod:`visnav.algos.checkpoint`) and ``MODEL_CARD.md`` (recipe, budget, seed, metrics).
+It lives in ``visnav/assets/pretrained/``, inside the package so that an installed (non-editable)
+visnav has it: one checkpoint (``step_*.safetensors`` + ``.json``, the format of
+:mod:`visnav.algos.checkpoint`), ``MODEL_CARD.md`` (recipe, budget, seed, metrics) and
+``recipe.yaml``, the ``visnav train`` config it was trained with (:func:`recipe_path`).
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from pathlib import Path
 
 PRETRAINED_DIR = Path(__file__).parent / "assets" / "pretrained"
 PRETRAINED_NAME = "pretrained"
+RECIPE_FILE = "recipe.yaml"
 
 
 def pretrained_checkpoint() -> Path:
@@ -23,6 +26,14 @@ def pretrained_checkpoint() -> Path:
     if latest_checkpoint(PRETRAINED_DIR) is None:
         raise CheckpointError(f"no pretrained checkpoint in {PRETRAINED_DIR} (see README, 'Pretrained policy')")
     return PRETRAINED_DIR
+
+
+def recipe_path() -> Path:
+    """The shipped recipe: the ``visnav train --algo improved-reinforce`` config of the pretrained policy.
+
+    Its keys are the trained run's config (the seed aside); ``load_yaml(recipe_path())`` reads it.
+    """
+    return PRETRAINED_DIR / RECIPE_FILE
 
 
 def resolve(path: str | Path) -> Path:
