@@ -1,25 +1,35 @@
-"""The main job (``make run`` = ``visnav demo``) end to end, at a tiny size."""
+"""The main job (``make run`` = ``visnav demo`` = ``visnav reproduce --preset main``) end to end, at a tiny size."""
 
 from __future__ import annotations
 
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import pytest
+import yaml
 
-import visnav.pretrained
-from visnav.demo import MainJob, run_main
+import visnav.reproduce.main_job as main_job
+from visnav.commands.demo import sized_job
+from visnav.config import load_yaml
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import read_jsonl
+from visnav.pretrained import pretrained_checkpoint
+from visnav.reproduce.pipeline import INPUTS_FILE, fingerprints
+from visnav.reproduce.presets import MAIN, PRESETS, MainJob
+from visnav.reproduce.run import plan, run_preset
 
-pytestmark = pytest.mark.slow
+
+def mtimes(root: Path) -> dict[str, int]:
+    return {str(p.relative_to(root)): p.stat().st_mtime_ns for p in sorted(root.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_main_job_writes_a_consistent_report(tmp_path):
     job = MainJob(episodes=3, train_steps=2_000, train_imitation_steps=1_600, curve_every=1_000, curve_episodes=4,
                   gif_frames=20)
-    summary = run_main(tmp_path, job)
+    summary = run_preset(job, tmp_path, progress=False)["summary"]
     report = (tmp_path / "report.md").read_text()
     for name in ("learning_curve.png", "pretrained_sim.gif"):
         assert (tmp_path / name).stat().st_size > 5_000, name
@@ -34,34 +44,60 @@ def test_main_job_writes_a_consistent_report(tmp_path):
         assert len(traces) == 3
         assert float(table[agent]["nsr"]) == pytest.approx(aggregate_metrics(traces)["nsr"], abs=0.01)
         assert summary[f"{agent}_nsr"] == pytest.approx(aggregate_metrics(traces)["nsr"])
-    assert json.loads((tmp_path / "summary.json").read_text())["out"] == str(tmp_path.resolve())
-    # a second run resumes: nothing is redone, the records stay as they are
-    before = {p: p.stat().st_mtime_ns for p in (tmp_path / "records").glob("*.jsonl")}
-    run_main(tmp_path, job)
-    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "records").glob("*.jsonl")} == before
-    # new shipped weights (their fingerprint differs): only the pretrained stage is redone
-    inputs = json.loads((tmp_path / "stage_inputs.json").read_text())
-    (tmp_path / "stage_inputs.json").write_text(json.dumps({**inputs, "pretrained": "older weights"}))
-    run_main(tmp_path, job)
-    after = {p: p.stat().st_mtime_ns for p in (tmp_path / "records").glob("*.jsonl")}
-    assert {p.stem for p in after if after[p] != before[p]} == {"pretrained"}
-    assert json.loads((tmp_path / "stage_inputs.json").read_text()) == inputs
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    # a second run redoes nothing and changes no file
+    before = mtimes(tmp_path)
+    assert run_preset(job, tmp_path, progress=False)["seconds"] == {}
+    assert mtimes(tmp_path) == before
+    # other shipped weights (the recorded fingerprint differs): the pretrained evaluation and what reads it
+    # are redone; the training, the planner and the GIF are not
+    recorded = json.loads((tmp_path / INPUTS_FILE).read_text())
+    recorded["evaluate/pretrained"]["inputs"] = "older weights"
+    (tmp_path / INPUTS_FILE).write_text(json.dumps(recorded))
+    redone = run_preset(job, tmp_path, progress=False)["seconds"]
+    assert set(redone) == {"evaluate/pretrained", "tables/comparison", "figures/learning_curve", "report"}
+    after = mtimes(tmp_path)
+    assert {p for p in after if p.startswith("records/") and after[p] != before[p]} == {"records/pretrained.jsonl"}
 
 
-def test_stage_inputs_follow_the_weights_the_recipe_and_the_sizes(monkeypatch, tmp_path):
-    import visnav.demo as demo
+def test_demo_is_the_main_preset():
+    assert PRESETS["main"] is MAIN
+    assert sized_job(None, 40_000, 1) == MAIN
+    assert [s.group for s in plan(MAIN, "unused")] == ["evaluate", "evaluate", "train", "evaluate", "tables",
+                                                       "figures", "gifs", "report"]
+
+
+def test_fingerprints_follow_the_weights_the_recipe_and_the_sizes(monkeypatch, tmp_path):
+    def prints(job: MainJob) -> dict[str, str]:
+        return fingerprints(plan(job, tmp_path))
 
     job = MainJob(episodes=3)
-    base = demo._stage_inputs(job)
-    assert demo._stage_inputs(MainJob(episodes=3)) == base
-    changed = demo._stage_inputs(MainJob(episodes=3, train_steps=1_000))
-    assert changed["short_training"] != base["short_training"] and changed["pretrained"] == base["pretrained"]
-    other_recipe = tmp_path / "recipe.yaml"
-    other_recipe.write_text(demo.RECIPE.read_text() + "\n# edited\n")
-    monkeypatch.setattr(demo, "RECIPE", other_recipe)
-    assert demo._stage_inputs(job)["short_training"] != base["short_training"]
-    copy = shutil.copytree(visnav.pretrained.pretrained_checkpoint(), tmp_path / "pretrained")
+    base = prints(job)
+    assert prints(MainJob(episodes=3)) == base
+    changed = prints(MainJob(episodes=3, train_steps=1_000, train_imitation_steps=900, curve_every=500))
+    assert changed["train/short_training"] != base["train/short_training"]
+    assert changed["evaluate/pretrained"] == base["evaluate/pretrained"]
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text(yaml.safe_dump({**load_yaml(main_job.recipe_path()), "learning_rate": 1.0e-4}))
+    monkeypatch.setattr(main_job, "recipe_path", lambda: recipe)
+    assert prints(job)["train/short_training"] != base["train/short_training"]
+    monkeypatch.undo()
+    copy = shutil.copytree(pretrained_checkpoint(), tmp_path / "pretrained")
     weights = next(copy.glob("*.safetensors"))
     weights.write_bytes(weights.read_bytes()[:-1] + b"\x00")
-    monkeypatch.setattr(visnav.pretrained, "pretrained_checkpoint", lambda: copy)
-    assert demo._stage_inputs(job)["pretrained"] != base["pretrained"]
+    monkeypatch.setattr("visnav.pretrained.pretrained_checkpoint", lambda: copy)
+    other = prints(job)
+    assert other["evaluate/pretrained"] != base["evaluate/pretrained"]
+    assert other["gifs/pretrained_sim"] != base["gifs/pretrained_sim"]
+    assert other["evaluate/planner"] == base["evaluate/planner"]
+    assert other["train/short_training"] == base["train/short_training"]
+
+
+def test_main_job_checks_its_sizes():
+    with pytest.raises(ValueError, match="episodes"):
+        MainJob(episodes=0)
+    with pytest.raises(ValueError, match="train_imitation_steps"):
+        MainJob(train_steps=2_000, train_imitation_steps=3_000, curve_every=1_000)
+    with pytest.raises(ValueError, match="one seed"):
+        MAIN.with_seeds((1, 2))
+    assert MAIN.with_seeds((4,)).seed == 4

@@ -11,9 +11,9 @@ import torch
 
 from tests.eval.conftest import HANDMADE_ENV, handmade_checkpoint
 from visnav.agents import PolicyAgent, nearest_discrete_action
-from visnav.planner import PlannerAgent
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import read_jsonl
+from visnav.planner import PlannerAgent
 from visnav.reproduce import stages as S
 from visnav.reproduce.gif import record_episode
 
@@ -79,5 +79,5 @@ def test_planner_factory_reports_planning_time(tmp_path):
 def test_gif_episode_runs_through_the_runner():
     frames, trace = record_episode(lambda env: Veer(), "sim", "test", 0,
                                    {"width": 32, "height": 32, "action_mode": "continuous"}, max_steps=6)
-    assert len(frames) == trace.n_steps + 1 == 7
+    assert len(frames) == trace.n_steps == 6  # the scene before each decision
     assert frames[0].ndim == 3 and frames[0].dtype == np.uint8

@@ -1,33 +1,34 @@
-"""``visnav demo``: the main job — the pretrained policy and the planner on the test split, a short
-training with its learning curve, and a report (``make run``)."""
+"""``visnav demo``: the main job (``make run``) — the ``main`` preset of ``visnav reproduce`` with its sizes
+as options: the pretrained policy and the planner on the test split, a short training with its
+learning curve, and a report."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+from dataclasses import replace
 
 from visnav.commands import CLIError
+from visnav.commands.reproduce import run_and_print
+from visnav.reproduce.presets import MAIN, MainJob
+
+
+def sized_job(episodes: int | None, train_steps: int, seed: int) -> MainJob:
+    """The ``main`` preset with these sizes: 90 % of the training is the warm start (as in the recipe) and the
+    learning curve has four points (at least 1,000 steps apart); the defaults give the preset itself.
+
+    Raises:
+        CLIError: ``episodes`` outside 1..200 or fewer than 2,000 training steps.
+    """
+    if episodes is not None and not 1 <= episodes <= 200:
+        raise CLIError(f"--episodes must be in 1..200, got {episodes}")
+    if train_steps < 2_000:
+        raise CLIError(f"--train-steps must be at least 2000, got {train_steps}")
+    return replace(MAIN, episodes=episodes, train_steps=train_steps, train_imitation_steps=int(0.9 * train_steps),
+                   curve_every=max(1_000, train_steps // 4), seed=seed)
 
 
 def _run(args: argparse.Namespace) -> None:
-    from visnav.algos.checkpoint import CheckpointError
-    from visnav.demo import MainJob, run_main
-
-    if args.episodes is not None and not 1 <= args.episodes <= 200:
-        raise CLIError(f"--episodes must be in 1..200, got {args.episodes}")
-    if args.train_steps < 2_000:
-        raise CLIError(f"--train-steps must be at least 2000, got {args.train_steps}")
-    job = MainJob(episodes=args.episodes, train_steps=args.train_steps,
-                  train_imitation_steps=int(0.9 * args.train_steps), curve_every=max(1_000, args.train_steps // 4),
-                  seed=args.seed)
-    try:
-        summary = run_main(Path(args.out), job)
-    except CheckpointError as exc:
-        raise CLIError(str(exc)) from exc
-    for key, value in summary.items():
-        if key.endswith("_nsr"):
-            print(f"{key[:-4]:16s} NSR {value:5.1f} %  (sim suite, test split)")
-    print(f"report: {Path(summary['out']) / 'report.md'}  ({summary['seconds'] / 60:.1f} min)")
+    run_and_print(sized_job(args.episodes, args.train_steps, args.seed), args.out)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,7 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "out-of-distribution test scenarios of the sim suite, train improved-reinforce "
                                    "briefly with the pretrained recipe to show its learning curve, and write "
                                    "report.md (table as Markdown + CSV, learning-curve PNG, episode GIF). "
-                                   "Resumes an interrupted run in the same --out.")
+                                   "The same as 'visnav reproduce --preset main' with these sizes. A rerun in the "
+                                   "same --out redoes only the stages whose inputs changed and resumes an "
+                                   "interrupted one.")
     p.add_argument("--out", default="runs/main", help="output directory (default runs/main)")
     p.add_argument("--episodes", type=int, default=None, help="evaluate only the first N test scenarios (default all)")
     p.add_argument("--train-steps", type=int, default=40_000, help="env steps of the short training (default 40000)")

@@ -1,18 +1,25 @@
-"""``visnav reproduce``: the paper's experiments end to end on the embedded simulator.
+"""``visnav reproduce``: one preset of the pipeline, end to end on the embedded simulator.
 
+    visnav reproduce --preset main  --out runs/main          # the main job (= visnav demo)
     visnav reproduce --preset smoke --out runs/repro_smoke
     visnav reproduce --preset quick --out runs/repro_quick --seeds 0,1,2
 
-Writes ``OUT/report.md`` with Tables 2–10 (CSV + Markdown), Figs 8–12 (PNG) and one episode GIF per
-suite. Running it again on the same ``--out`` resumes: finished stages are skipped.
+The paper's presets write ``OUT/report.md`` with Tables 2–10 (CSV + Markdown), Figs 8–12 (PNG) and
+one episode GIF per suite; ``main`` writes the main job's report. Running it again on the same
+``--out`` redoes only the stages whose inputs changed and finishes those that were interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
 from visnav.commands import CLIError
+from visnav.reproduce.presets import PRESETS, STAGES, MainJob, Preset
 
 
 def _seeds(text: str) -> tuple[int, ...]:
@@ -25,10 +32,24 @@ def _seeds(text: str) -> tuple[int, ...]:
     return seeds
 
 
-def _run(args: argparse.Namespace) -> None:
-    from visnav.reproduce.presets import PRESETS, STAGES
-    from visnav.reproduce.stages import run_preset
+def run_and_print(preset: Preset | MainJob, out: str | Path, progress: bool = True,
+                  stages: Sequence[str] | None = None) -> Mapping[str, Any]:
+    """Runs ``preset`` into ``out`` (stage lines on stderr unless ``progress`` is off), then prints each
+    agent's success rate of the main job's summary, where the report is and how long this took."""
+    # lazy: the pipeline imports torch, pandas and matplotlib (seconds), which building the CLI (every
+    # verb, --help) should not pay for
+    from visnav.reproduce.run import run_preset
 
+    started = time.perf_counter()
+    result = run_preset(preset, out, progress=progress, stages=stages,
+                        log=(lambda line: print(line, file=sys.stderr, flush=True)) if progress else None)
+    for key, value in result["summary"].items():
+        print(f"{key.removesuffix('_nsr'):16s} NSR {value:5.1f} %  (sim suite, test split)")
+    print(f"report: {result['report']}  ({(time.perf_counter() - started) / 60:.1f} min)")
+    return result
+
+
+def _run(args: argparse.Namespace) -> None:
     preset = PRESETS[args.preset]
     if args.seeds:
         try:
@@ -40,25 +61,23 @@ def _run(args: argparse.Namespace) -> None:
         unknown = [s for s in stages if s not in STAGES]
         if unknown:
             raise CLIError(f"--stages: unknown {', '.join(unknown)} (choose from {', '.join(STAGES)})")
-    result = run_preset(preset, args.out, progress=not args.no_progress, stages=stages,
-                        log=None if args.no_progress else (lambda line: print(line, file=sys.stderr)))
-    print(f"report: {result['report']}")
+    run_and_print(preset, args.out, progress=not args.no_progress, stages=stages)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from visnav.reproduce.presets import PRESETS, STAGES
-
     presets = "; ".join(f"{p.name}: {p.description}" for p in PRESETS.values())
-    p = sub.add_parser("reproduce", help="run the paper's experiments and write a report with tables and figures",
-                       description="Train every algorithm of the paper's tables (and the ablation variants), "
-                                   "evaluate them and the classical planner on every suite, compute the statistics "
-                                   "and write OUT/report.md with Tables 2-10 (CSV + Markdown), Figs 8-12 (PNG) and "
-                                   "an episode GIF per suite. Re-running on the same OUT resumes where it stopped.")
-    p.add_argument("--preset", required=True, choices=list(PRESETS), help=f"how much to run ({presets})")
+    p = sub.add_parser("reproduce", help="run a preset of the pipeline: the main job or the paper's experiments",
+                       description="Run one preset of the staged pipeline. 'main' is the main job (visnav demo). "
+                                   "The paper's presets train every algorithm of the paper's tables (and the "
+                                   "ablation variants), evaluate them and the classical planner on every suite, "
+                                   "compute the statistics and write OUT/report.md with Tables 2-10 (CSV + "
+                                   "Markdown), Figs 8-12 (PNG) and an episode GIF per suite. Re-running on the same "
+                                   "OUT redoes only the stages whose inputs changed and finishes interrupted ones.")
+    p.add_argument("--preset", required=True, choices=list(PRESETS), help=f"what to run ({presets})")
     p.add_argument("--out", required=True, help="run directory (created; an existing one is resumed)")
     p.add_argument("--seeds", help="comma-separated training seeds instead of the preset's (e.g. 0,1,2; at least "
-                                   "two for the statistics)")
+                                   "two for the statistics; one for main)")
     p.add_argument("--stages", help=f"comma-separated subset of the stages {','.join(STAGES)} (later stages read "
                                     "what earlier ones wrote)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars or stage times on stderr")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars or stage lines on stderr")
     p.set_defaults(func=_run)

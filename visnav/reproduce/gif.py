@@ -10,7 +10,7 @@ import imageio.v3 as iio
 import numpy as np
 
 from visnav.eval.records import EpisodeTrace
-from visnav.eval.runner import AgentFactory, run_episode, suite_env
+from visnav.eval.runner import AgentFactory, TraceLabels, run_batch, suite_vector_env
 from visnav.sim.suite import get_suite
 
 DECISION_HZ = 15
@@ -21,8 +21,10 @@ def record_episode(agent_factory: AgentFactory, suite: str, split: str = "test",
                    max_steps: int | None = None) -> tuple[list[np.ndarray], EpisodeTrace]:
     """Drives instance ``index`` of ``suite``/``split`` greedily and renders every decision.
 
-    The episode is :func:`visnav.eval.runner.run_episode`'s (the same loop as every evaluation),
-    rendering the env after the reset and after each step.
+    The episode is :func:`visnav.eval.runner.run_batch`'s (the loop of every evaluation) on a vector
+    env of one instance, rendered after the reset and after each step. The frame after the last step
+    is dropped: the vector env has already reset the instance to its next scenario (same-step
+    autoreset), so the frames are the scene before each decision.
 
     Args:
         agent_factory: ``env -> agent``.
@@ -34,19 +36,19 @@ def record_episode(agent_factory: AgentFactory, suite: str, split: str = "test",
         max_steps: cap on decisions.
 
     Returns:
-        The frames (camera beside map, (H, W, 3) uint8, the first before any action) and the
-        episode's trace.
+        One frame per decision (camera beside map, (H, W, 3) uint8, the first after the reset) and
+        the episode's trace.
     """
-    inst = get_suite(suite, split)[index]
-    env = suite_env([inst], env_kwargs, render_mode="rgb_array")
+    kwargs = {**get_suite(suite, split)[index].env_kwargs, **(env_kwargs or {})}
+    env = suite_vector_env(suite, split, 1, kwargs, render_mode="rgb_array")
     frames: list[np.ndarray] = []
     try:
         agent = agent_factory(env)
-        trace = run_episode(env, agent, None, "gif", seed, suite, split, max_steps=max_steps,
-                            on_step=lambda e: frames.append(e.render()))
+        (episode,) = run_batch(env, agent, [seed], [index], max_steps=max_steps,
+                               labels=TraceLabels(suite, split, "gif"), on_step=lambda e: frames.append(e.render()))
     finally:
         env.close()
-    return frames, trace
+    return frames[:episode.trace.n_steps], episode.trace
 
 
 def write_gif(frames: list[np.ndarray], path: str | Path, max_frames: int = 120) -> Path:

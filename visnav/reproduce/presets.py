@@ -1,10 +1,13 @@
-"""Presets of ``visnav reproduce``: which policies are trained, how long, and what they are evaluated on.
+"""Presets of the one pipeline (``visnav reproduce --preset NAME``): what is trained, how long, and what
+it is evaluated on.
 
-A :class:`Preset` is plain data. The stages (:mod:`visnav.reproduce.stages`) take their arguments
-from it, so another job can build its own preset (or call the stages directly) instead of using
-:data:`PRESETS`. The trained policies are :class:`Variant` objects named after the rows of the
-paper's tables; ``extra_agents`` adds already-trained checkpoints (e.g. a pretrained policy) to
-the evaluations without training anything.
+Presets are plain data; :mod:`visnav.reproduce.run` turns one into stages and runs them. Two kinds:
+
+- :class:`Preset` (``smoke``, ``quick``, ``full``): the paper's experiments. The trained policies are
+  :class:`Variant` objects named after the rows of the paper's tables; ``extra_agents`` adds
+  already-trained checkpoints (e.g. the pretrained policy) to the evaluations without training anything.
+- :class:`MainJob` (``main``, also ``visnav demo`` and ``make run``): the shipped policy and the
+  classical planner on the ``sim`` test split, a short training with the pretrained recipe, one report.
 """
 
 from __future__ import annotations
@@ -255,4 +258,64 @@ FULL = Preset(
 )
 """The paper's protocol (5 seeds, every test instance, 64×64); not meant for the 2-core machine."""
 
-PRESETS: dict[str, Preset] = {p.name: p for p in (SMOKE, QUICK, FULL)}
+
+
+@dataclass(frozen=True)
+class MainJob:
+    """The main job: the pretrained policy, the planner and a short training on the ``sim`` test split.
+
+    Attributes:
+        name: the preset's name.
+        description: one line for ``--help``.
+        expected_minutes: wall-clock estimate on the 2-core reference machine.
+        episodes: test-split instances evaluated per agent (``None``: all 200).
+        train_steps: env steps of the short training (the pretrained recipe, shortened).
+        train_imitation_steps: of those, the planner-labelled warm start.
+        curve_every: evaluate (and checkpoint) the short training every this many steps.
+        curve_episodes: test instances per learning-curve point.
+        seed: seed of the short training.
+        gif_frames: frames of the episode GIF.
+        planner_env_kwargs: the planner's camera (it plans on the privileged map; the camera only
+            feeds the records).
+        progress: progress bars of the training and the evaluations.
+    """
+
+    name: str = "main"
+    description: str = ("the main job (visnav demo): the pretrained policy and the planner on the 200 sim test "
+                        "scenarios, a 40k-step training with the pretrained recipe, report.md (about 9 min)")
+    expected_minutes: float = 9
+    episodes: int | None = None
+    train_steps: int = 40_000
+    train_imitation_steps: int = 36_000
+    curve_every: int = 10_000
+    curve_episodes: int = 50
+    seed: int = 1
+    gif_frames: int = 150
+    planner_env_kwargs: Mapping[str, Any] = field(default_factory=lambda: _frozen({"width": 64, "height": 64}))
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.episodes is not None and not 1 <= self.episodes <= 200:
+            raise ValueError(f"preset {self.name}: episodes must be in 1..200, got {self.episodes}")
+        if not 0 <= self.train_imitation_steps <= self.train_steps:
+            raise ValueError(f"preset {self.name}: train_imitation_steps must be in 0..train_steps "
+                             f"({self.train_steps}), got {self.train_imitation_steps}")
+        if not 1 <= self.curve_every <= self.train_steps:
+            raise ValueError(f"preset {self.name}: curve_every must be in 1..train_steps ({self.train_steps}), "
+                             f"got {self.curve_every}")
+
+    def with_seeds(self, seeds: tuple[int, ...]) -> MainJob:
+        """The same job with another training seed.
+
+        Raises:
+            ValueError: not exactly one seed.
+        """
+        if len(seeds) != 1:
+            raise ValueError(f"preset {self.name} trains one seed, got {len(seeds)}: {seeds}")
+        return replace(self, seed=int(seeds[0]))
+
+
+MAIN = MainJob()
+"""``make run``: about 9 min on 2 cores (the whole test split, a 40k-step training)."""
+
+PRESETS: dict[str, Preset | MainJob] = {p.name: p for p in (MAIN, SMOKE, QUICK, FULL)}

@@ -14,7 +14,9 @@
 
 from __future__ import annotations
 
+import datetime
 import os
+import platform
 import subprocess
 import sys
 import tempfile
@@ -22,6 +24,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from visnav.agents import PolicyAgent, load_agent
+from visnav.bench.model import latency_ms, machine_info
+from visnav.deploy import OnnxPolicy, export_onnx
+from visnav.envs.config import env_config_from_kwargs
+from visnav.envs.observations import observation_space
 
 _HWM = """
 def high_water_mb():
@@ -30,15 +40,20 @@ def high_water_mb():
             return int(line.split()[1]) / 1024.0
 """
 
+# what a torch deployment holds: visnav.load_agent and an observation of the agent's env, built here as
+# observation_for does, because importing this module would also load ONNX and count it
 _TORCH_RSS = _HWM + """
 import sys
 import numpy as np
 import torch
 torch.set_num_threads(1)
 import visnav
-from visnav.reproduce.resources import observation_for
+from visnav.envs.config import env_config_from_kwargs
+from visnav.envs.observations import observation_space
 agent = visnav.load_agent(sys.argv[1])
-obs = observation_for(agent)
+space = observation_space(env_config_from_kwargs("suite", dict(agent.env_kwargs)))
+space.seed(0)
+obs = {k: np.asarray(v) for k, v in space.sample().items()}
 for _ in range(50):
     agent.act(obs)
 print(high_water_mb())
@@ -67,9 +82,6 @@ def _subprocess_mb(script: str, *args: str) -> float:
 
 def observation_for(agent: Any, seed: int = 0) -> dict[str, np.ndarray]:
     """A random raw observation of the env the agent was trained on (its observation keys and camera)."""
-    from visnav.envs.config import env_config_from_kwargs
-    from visnav.envs.observations import observation_space
-
     space = observation_space(env_config_from_kwargs("suite", dict(agent.env_kwargs)))
     space.seed(seed)
     return {k: np.asarray(v) for k, v in space.sample().items()}
@@ -77,12 +89,6 @@ def observation_for(agent: Any, seed: int = 0) -> dict[str, np.ndarray]:
 
 def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = True) -> dict[str, Any]:
     """Every Table 9 figure of the agent saved at ``checkpoint`` (see the module docstring)."""
-    import torch
-    from torch.utils.flop_counter import FlopCounterMode
-
-    from visnav.agents import PolicyAgent, load_agent
-    from visnav.bench.model import latency_ms
-
     torch.set_num_threads(1)
     agent = load_agent(checkpoint)
     cfg = agent.meta.get("config", {})
@@ -101,8 +107,6 @@ def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = Tru
     act = latency_ms(lambda: agent.act(obs), runs)
     row["act_median_ms"], row["act_p95_ms"] = act["median_ms"], act["p95_ms"]
     if isinstance(agent, PolicyAgent):
-        from visnav.deploy import OnnxPolicy, export_onnx
-
         with tempfile.TemporaryDirectory() as tmp:
             path = export_onnx(agent.policy, Path(tmp) / "policy.onnx")
             ort_policy = OnnxPolicy(path, intra_op_threads=1)
@@ -117,10 +121,5 @@ def measure_agent(checkpoint: str | Path, runs: int = 100, torch_rss: bool = Tru
 
 def machine() -> dict[str, Any]:
     """CPU model, cores, Python/torch/ONNX Runtime versions and the date (``visnav bench model``'s record)."""
-    import datetime
-    import platform
-
-    from visnav.bench.model import machine_info
-
     return {**machine_info(), "cores": os.cpu_count(), "date": datetime.datetime.now().isoformat(timespec="seconds"),
             "platform": platform.platform()}

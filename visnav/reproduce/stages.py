@@ -1,10 +1,16 @@
-"""The stages of ``visnav reproduce``, each callable on its own with explicit arguments.
+"""The building blocks of the reproduction's stages, each callable on its own with explicit arguments.
 
-Every stage writes its outputs atomically (a temporary file renamed into place, or a training
-run's ``result.json`` written last) and is skipped when its output exists, so an interrupted run
-resumes where it stopped; trainings resume from their newest checkpoint.
+Trainings (:func:`train_variant`), agents (:func:`agent_factory`, :func:`planner_factory`),
+evaluations into JSONL records (:func:`evaluate_suite` through :func:`evaluate_to_jsonl`, around the
+one evaluation loop :func:`visnav.eval.runner.evaluate`), learning curves (:func:`learning_curve`),
+Table 9 measurements (:func:`measure_resources`), episode GIFs (:func:`episode_gif`), tables
+(:func:`build_tables`, :func:`write_tables`) and figures (:func:`write_figures`). Each writes its
+outputs atomically (a temporary file renamed into place, or a training run's ``result.json`` written
+last), so a file that exists is complete. Which of them run, and when they are redone, is decided by
+the stage runner :mod:`visnav.reproduce.pipeline`; the jobs that compose them are
+:mod:`visnav.reproduce.paper` and :mod:`visnav.reproduce.main_job`.
 
-Run-directory layout (``out/``)::
+Run-directory layout of the paper's presets (``out/``)::
 
     runs/VARIANT/seedS/            visnav train run folders (config, metrics.csv, checkpoints, result.json)
     records/SUITE/GROUP/AGENT__sS.jsonl   per-episode EpisodeTrace records of one agent and seed
@@ -14,47 +20,39 @@ Run-directory layout (``out/``)::
     figures/figK.png               Figs 8–12
     gifs/SUITE.gif                 one episode of ours per suite, camera beside the map
     report.md
-
-Building blocks for other jobs: :func:`train_variant`, :func:`agent_factory`, :func:`evaluate_suite`
-(through :func:`evaluate_to_jsonl`, around the one evaluation loop :func:`visnav.eval.runner.evaluate`),
-:func:`planner_factory`, :func:`learning_curve`, :func:`measure_resources`, :func:`episode_gif`,
-:func:`write_tables`, :func:`write_figures` and :func:`visnav.reproduce.report.write_report`.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
+import shutil
 import tempfile
-import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-from tqdm import tqdm
 
+from visnav.agents import load_agent
+from visnav.algos.checkpoint import latest_checkpoint, list_checkpoints
 from visnav.eval.metrics import aggregate_metrics
-from visnav.eval.records import EpisodeTrace, read_jsonl, write_jsonl
+from visnav.eval.records import EpisodeTrace, read_jsonl
 from visnav.eval.runner import AgentFactory, evaluate
+from visnav.eval.tables import write_table
+from visnav.planner import PlannerAgent
+from visnav.pretrained import resolve
 from visnav.reproduce import figures as F
 from visnav.reproduce import tables as T
-from visnav.reproduce.presets import OURS, PLANNER, STAGES, VARIANTS, Preset
-from visnav.sim.suite import SUITE_NAMES, suite_groups
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Writes ``text`` to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-    return path
-
+from visnav.reproduce.gif import record_episode, write_gif
+from visnav.reproduce.presets import OURS
+from visnav.reproduce.resources import machine, measure_agent
+from visnav.sim.suite import suite_groups
+from visnav.train import train
+from visnav.util import atomic_write_text
 
 # --------------------------------------------------------------------------- training
 
@@ -75,8 +73,6 @@ def train_variant(algo: str, folder: str | Path, config: Mapping[str, Any]) -> P
     Returns:
         The run folder.
     """
-    from visnav.train import train
-
     folder = Path(folder)
     if not (folder / "result.json").exists():
         train(algo, folder, config=dict(config), resume=True)
@@ -93,8 +89,6 @@ def agent_factory(checkpoint: str | Path) -> tuple[AgentFactory, dict[str, Any]]
     NaN for ``reinforce``). The checkpoint is loaded on the first call (so a skipped evaluation
     loads nothing).
     """
-    from visnav.agents import load_agent
-
     holder: dict[str, Any] = {}
 
     def get() -> Any:
@@ -123,27 +117,32 @@ class _LazyKwargs(Mapping):
 
 def planner_factory(env: Any) -> Any:
     """The classical planner as an agent of ``env`` (it reports each decision's compute time, ``planning_time_s``)."""
-    from visnav.planner import PlannerAgent
-
     return PlannerAgent(env)
 
 
 # --------------------------------------------------------------------------- evaluation
 
 
+def checkpoint_digest(checkpoint: str | Path) -> str:
+    """sha256 of the newest checkpoint (sidecar + tensors) that :func:`visnav.load_agent` would load from
+    ``checkpoint`` (a run folder, a ``checkpoints/`` folder, a checkpoint file or ``"pretrained"``).
+
+    Raises:
+        visnav.algos.checkpoint.CheckpointError: no checkpoint there (``"pretrained"`` on an install without one).
+        FileNotFoundError: ``checkpoint`` is a folder without checkpoints.
+    """
+    path = resolve(checkpoint)
+    if path.is_dir() and (path / "checkpoints").is_dir():
+        path = path / "checkpoints"
+    meta = latest_checkpoint(path) if path.is_dir() else path.with_suffix(".json")
+    if meta is None:
+        raise FileNotFoundError(f"no checkpoint in {path}")
+    return hashlib.sha256(meta.read_bytes() + meta.with_suffix(".safetensors").read_bytes()).hexdigest()
+
+
 def atomic_write_jsonl(path: str | Path, traces: Sequence[EpisodeTrace]) -> Path:
-    """Writes ``traces`` to ``path`` through a temporary file and a rename (all or nothing)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write_jsonl(tmp, traces)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Writes ``traces`` to ``path``, one JSON object per line, all or nothing."""
+    return atomic_write_text(path, "".join(t.to_json() + "\n" for t in traces))
 
 
 def evaluate_to_jsonl(path: str | Path, agent_factory: AgentFactory, suite: str, split: str = "test",
@@ -229,8 +228,6 @@ def learning_curve(run: str | Path, out: str | Path, episodes_per_group: int, sp
         One row per checkpoint: ``step``, ``nsr``, ``accuracy``, ``macro_recall``, ``value_rmse``,
         ``value_mae``, ``value_accuracy`` and ``episodes``.
     """
-    from visnav.algos.checkpoint import list_checkpoints
-
     rows = []
     for ckpt in list_checkpoints(Path(run) / "checkpoints"):
         step = int(_STEP.search(ckpt.name).group(1))
@@ -313,8 +310,6 @@ def measure_resources(checkpoints: Mapping[str, str | Path], path: str | Path, r
         runs: timed calls per latency.
         torch_rss: agents whose torch-process peak RSS is measured (a fresh process each; ``None``: all).
     """
-    from visnav.reproduce.resources import machine, measure_agent
-
     path = Path(path)
     if path.exists():
         return json.loads(path.read_text())
@@ -330,8 +325,6 @@ def measure_resources(checkpoints: Mapping[str, str | Path], path: str | Path, r
 def episode_gif(factory: AgentFactory, suite: str, path: str | Path, env_kwargs: Mapping[str, Any] | None = None,
                 max_frames: int = 120, max_steps: int | None = None, split: str = "test") -> Path:
     """One greedy episode on the first instance of ``suite`` as a GIF (skipped when ``path`` exists)."""
-    from visnav.reproduce.gif import record_episode, write_gif
-
     path = Path(path)
     if not path.exists():
         frames, _ = record_episode(factory, suite, split, 0, dict(env_kwargs or {}), max_steps=max_steps)
@@ -361,8 +354,6 @@ TABLE_FILES = (*(f"table{k}" for k in range(2, 11)), "table9_paper", "comparison
 
 def write_tables(tables: Mapping[str, pd.DataFrame], folder: str | Path) -> Path:
     """Writes ``tables`` as ``folder/NAME.md`` + ``.csv`` (into a temporary folder renamed into place)."""
-    from visnav.eval.tables import write_table
-
     folder = Path(folder)
     tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}."))
     for name, frame in tables.items():
@@ -372,8 +363,6 @@ def write_tables(tables: Mapping[str, pd.DataFrame], folder: str | Path) -> Path
             frame = pd.DataFrame({"note": ["no records for this table in this run"]})
         write_table(frame, tmp / name, digits=T.TABLE_DIGITS, title=title)
     if folder.exists():
-        import shutil
-
         shutil.rmtree(folder)
     os.replace(tmp, folder)
     return folder
@@ -395,145 +384,3 @@ def write_figures(out: str | Path, traces: Sequence[EpisodeTrace], folder: str |
                    for s in sorted({t.seed for t in tests})}
     paths["fig12"] = F.fig12(train_series, test_series, folder / "fig12.png")
     return paths
-
-
-# --------------------------------------------------------------------------- the whole run
-
-
-def _checkpoints(out: Path, preset: Preset) -> dict[tuple[str, int], Path]:
-    return {(v, s): run_dir(out, v, s) for v in preset.variants for s in preset.seeds}
-
-
-def run_preset(preset: Preset, out: str | Path, progress: bool = True, stages: Sequence[str] | None = None,
-               log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Runs (or resumes) every stage of ``preset`` into ``out``.
-
-    Args:
-        preset: what to train and evaluate.
-        out: run directory.
-        progress: progress bars.
-        stages: subset of :data:`STAGES` (default: all).
-        log: receives one line per finished stage.
-
-    Returns:
-        ``{"out", "seconds": {stage: wall seconds}, "report"}``.
-    """
-    import torch
-
-    from visnav.reproduce.report import write_report
-
-    # One thread: with the cores shared, spin-waiting OpenMP threads make torch up to 50x slower
-    # (see CommonConfig.torch_threads); trainings set it too, but a resumed run may skip them all.
-    torch.set_num_threads(1)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    chosen = list(stages or STAGES)
-    unknown = [s for s in chosen if s not in STAGES]
-    if unknown:
-        raise ValueError(f"unknown stages {unknown}; choose from {', '.join(STAGES)}")
-    seconds: dict[str, float] = {}
-    runs = _checkpoints(out, preset)
-    factories = {key: agent_factory(folder) for key, folder in runs.items()}
-    factories.update({(name, 0): agent_factory(ckpt) for name, ckpt in preset.extra_agents.items()})
-    factories[(PLANNER, 0)] = (planner_factory, {"width": 32, "height": 32})
-    say = log or (lambda line: None)
-
-    def timed(stage: str, fn: Callable[[], Any]) -> Any:
-        before = _file_count(out)
-        start = time.perf_counter()
-        result = fn()
-        if _file_count(out) != before:  # the stage wrote something (a skipped stage leaves no trace)
-            seconds[stage] = round(time.perf_counter() - start, 2)
-            say(f"{stage}: {seconds[stage]:.1f} s")
-        else:
-            say(f"{stage}: done before, skipped")
-        return result
-
-    if "train" in chosen:
-        def train_all() -> None:
-            todo = list(runs.items())
-            for (variant, seed), folder in tqdm(todo, desc="train", unit="run", disable=not progress):
-                train_variant(VARIANTS[variant].algo, folder, preset.train_config(variant, seed))
-        timed("train", train_all)
-
-    if "evaluate" in chosen:
-        def evaluate_all() -> None:
-            jobs: list[tuple[str, int, str, Any, Any]] = []
-            for suite in SUITE_NAMES:
-                keys = [(v, s) for v in preset.evaluated(suite) for s in preset.seeds]
-                keys += [(name, 0) for name in preset.extra_agents] + ([(PLANNER, 0)] if preset.planner else [])
-                jobs += [(agent, seed, suite, *factories[(agent, seed)]) for agent, seed in keys]
-            for agent, seed, suite, factory, kwargs in tqdm(jobs, desc="evaluate", unit="job", disable=not progress):
-                episodes = preset.episodes_per_group.get(suite)
-                done = all(records_path(out, suite, g.name, agent, seed).exists() for g in suite_groups(suite))
-                evaluate_suite(factory, agent, seed, suite, out, episodes, preset.split,
-                               None if done else kwargs, suite in preset.expert_suites, preset.max_episode_steps)
-        timed("evaluate", evaluate_all)
-
-    if "curves" in chosen:
-        def curves_all() -> None:
-            todo = [(v, s) for v in preset.curve_variants if v in preset.variants
-                    for s in preset.seeds[:preset.curve_seeds]]
-            for variant, seed in tqdm(todo, desc="learning curves", unit="run", disable=not progress):
-                learning_curve(runs[(variant, seed)], out / "curves" / variant / f"seed{seed}",
-                               preset.curve_episodes_per_group, preset.split, preset.max_episode_steps)
-        timed("curves", curves_all)
-
-    if "resources" in chosen:
-        first = preset.seeds[0]
-        checkpoints = {v: runs[(v, first)] for v in preset.variants}
-        checkpoints.update(preset.extra_agents)
-        timed("resources", lambda: measure_resources(checkpoints, out / "resources.json", preset.latency_runs,
-                                                     preset.rss_variants))
-
-    traces: list[EpisodeTrace] | None = None
-
-    def records() -> list[EpisodeTrace]:
-        nonlocal traces
-        if traces is None:
-            traces = load_records(out)
-        return traces
-
-    def resources() -> dict[str, Any] | None:
-        path = out / "resources.json"
-        return json.loads(path.read_text()) if path.exists() else None
-
-    if "tables" in chosen and not all((out / "tables" / f"{n}.csv").exists() for n in TABLE_FILES):
-        timed("tables", lambda: write_tables(build_tables(records(), resources()), out / "tables"))
-
-    if "figures" in chosen and not all((out / "figures" / f"{n}.png").exists() for n in F.FIGURES):
-        timed("figures", lambda: write_figures(out, records(), out / "figures"))
-
-    if "gifs" in chosen:
-        def gifs_all() -> None:
-            if OURS not in preset.variants:
-                return
-            factory, kwargs = factories[(OURS, preset.seeds[0])]
-            for suite in SUITE_NAMES:
-                path = out / "gifs" / f"{suite}.gif"
-                episode_gif(factory, suite, path, None if path.exists() else kwargs, preset.gif_max_frames,
-                            preset.max_episode_steps, preset.split)
-        timed("gifs", gifs_all)
-
-    report = out / "report.md"
-    if "report" in chosen and not report.exists():
-        timed("report", lambda: write_report(out, preset, build_tables(records(), resources()), resources(),
-                                             seconds_so_far(out, seconds)))
-    if seconds:
-        _merge_times(out, seconds)
-    return {"out": str(out), "seconds": seconds, "report": str(report)}
-
-
-def _file_count(root: Path) -> int:
-    return sum(len(files) for _, _, files in os.walk(root))
-
-
-def seconds_so_far(out: Path, seconds: Mapping[str, float]) -> dict[str, float]:
-    """Stage times of this invocation merged over those of earlier (interrupted) invocations."""
-    path = out / "timings.json"
-    earlier = json.loads(path.read_text()) if path.exists() else {}
-    return {**earlier, **seconds}
-
-
-def _merge_times(out: Path, seconds: Mapping[str, float]) -> None:
-    atomic_write_text(out / "timings.json", json.dumps(seconds_so_far(out, seconds), indent=1))

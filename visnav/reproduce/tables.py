@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from visnav.eval import statistics as S
-from visnav.eval.metrics import aggregate_metrics, seed_scores
+from visnav.eval.metrics import aggregate_metrics, discounted_returns, seed_scores
 from visnav.eval.records import EpisodeTrace
 from visnav.reproduce import paper_figures as P
 from visnav.reproduce.presets import MAIN_VARIANTS, OURS, PLANNER, TABLE_VARIANTS, VARIANTS
@@ -284,8 +284,6 @@ def value_accuracy(traces: Sequence[EpisodeTrace], tolerance: float = 0.1, gamma
     over the pooled steps with a finite value) as for ``value_mae`` in docs/metrics.md; NaN without
     critic values or with a zero range.
     """
-    from visnav.eval.metrics import discounted_returns
-
     values, returns = [], []
     for t in traces:
         v = np.asarray(t.value, dtype=np.float64)

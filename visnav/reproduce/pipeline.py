@@ -1,0 +1,173 @@
+"""The one stage runner of ``visnav reproduce`` and ``visnav demo``, and its caching rule.
+
+A job (a preset) is a list of :class:`Stage` objects in run order. Each stage names the files that
+are its finished outputs, what they are made from (``inputs``, hashed with the visnav version into
+its *fingerprint*) and the earlier stages whose outputs it reads (``needs``). ``OUT/stage_inputs.json``
+records, per stage, the fingerprint it last ran with, the runs of its needs it read, and (once it
+has finished) a token of that run of its own.
+
+The rule, applied to every stage in order: a stage is **up to date** when its fingerprint and the
+runs of its needs are those recorded and every output exists; it is then skipped. Otherwise:
+
+- its fingerprint or a need's run differs (or nothing is recorded): its outputs and workspace are
+  deleted and it runs, so its dependents then run too;
+- the same, but an output is missing (an interrupted run): it runs again on what is there, so a
+  training resumes from its newest checkpoint and an evaluation keeps its finished files.
+
+Stages write their outputs atomically, so an output that exists is complete. The time of every
+stage that ran is kept in ``OUT/timings.json``; a rerun in which nothing changed writes no file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+import visnav
+from visnav.util import atomic_write_text
+
+INPUTS_FILE = "stage_inputs.json"
+TIMINGS_FILE = "timings.json"
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of a job.
+
+    Attributes:
+        name: unique within the job, ``GROUP`` or ``GROUP/...`` (e.g. ``train/ppo/seed0``); the group
+            (``train``, ``evaluate``, ...) is what ``--stages`` selects.
+        run: does the work; called with no arguments.
+        outputs: the files that exist once the stage has finished.
+        inputs: what the outputs are made from, besides the stages in ``needs``: JSON data, where
+            mappings, sets, dataclasses and paths are allowed too.
+        needs: names of earlier stages whose outputs this one reads.
+        workspace: further paths the stage writes to (a training's run folder), deleted with the
+            outputs when the fingerprint changes.
+    """
+
+    name: str
+    run: Callable[[], Any]
+    outputs: tuple[Path, ...]
+    inputs: Any = None
+    needs: tuple[str, ...] = ()
+    workspace: tuple[Path, ...] = field(default_factory=tuple)
+
+    @property
+    def group(self) -> str:
+        """The first part of the name (the ``--stages`` choice)."""
+        return self.name.split("/", 1)[0]
+
+
+def _plain(obj: Any) -> Any:
+    """JSON form of what :func:`json.dumps` cannot write itself (read-only mappings, sets, dataclasses, paths)."""
+    if isinstance(obj, Mapping):
+        return dict(obj)
+    if isinstance(obj, (set, frozenset)):
+        return sorted(obj)
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: getattr(obj, f.name) for f in fields(obj)}
+    return str(obj)
+
+
+def fingerprints(stages: Sequence[Stage]) -> dict[str, str]:
+    """The fingerprint of every stage: a hash of its ``inputs`` and the visnav version.
+
+    Raises:
+        ValueError: a repeated name, or a ``needs`` entry naming no earlier stage.
+    """
+    prints: dict[str, str] = {}
+    for stage in stages:
+        if stage.name in prints:
+            raise ValueError(f"two stages are named {stage.name!r}")
+        missing = [n for n in stage.needs if n not in prints]
+        if missing:
+            raise ValueError(f"stage {stage.name!r} needs {missing}, which do not come before it")
+        text = json.dumps({"inputs": stage.inputs, "visnav": visnav.__version__}, sort_keys=True, default=_plain)
+        prints[stage.name] = hashlib.sha256(text.encode()).hexdigest()
+    return prints
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir():
+        shutil.rmtree(path)
+    elif path.exists():
+        path.unlink()
+
+
+def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] | None = None,
+               log: Callable[[str], None] | None = None) -> dict[str, float]:
+    """Runs the stages of one job in ``out`` by the caching rule of the module docstring.
+
+    Args:
+        out: the job's folder (created).
+        stages: the job, in run order.
+        groups: run only the stages of these groups (default: all); the others keep their outputs.
+        log: receives one line before and after each stage that runs, and a count of those skipped.
+
+    Returns:
+        ``{stage name: wall seconds}`` of the stages that ran.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = log or (lambda line: None)
+    prints = fingerprints(stages)
+    recorded: dict[str, dict[str, Any]] = _read_json(out / INPUTS_FILE)
+    chosen = [s for s in stages if groups is None or s.group in groups]
+    seconds: dict[str, float] = {}
+    skipped = 0
+
+    def save() -> None:
+        atomic_write_text(out / INPUTS_FILE, json.dumps(recorded, indent=1, sort_keys=True))
+
+    for i, stage in enumerate(chosen, 1):
+        now = {"inputs": prints[stage.name], "made_from": {n: recorded.get(n, {}).get("done") for n in stage.needs}}
+        before = recorded.get(stage.name, {})
+        same = all(before.get(k) == v for k, v in now.items())
+        if same and before.get("done") and all(p.exists() for p in stage.outputs):
+            skipped += 1
+            continue
+        if not same:
+            stale = [p for p in (*stage.outputs, *stage.workspace) if p.exists()]
+            if stale:
+                say(f"{stage.name}: made from other inputs, redoing it")
+            for path in stale:
+                _remove(path)
+            # recorded before it runs: an interrupted stage is resumed next time, not wiped again
+            recorded[stage.name] = {**now, "done": None}
+            save()
+        say(f"[{i}/{len(chosen)}] {stage.name} ...")
+        start = time.perf_counter()
+        stage.run()
+        missing = [str(p) for p in stage.outputs if not p.exists()]
+        if missing:
+            raise RuntimeError(f"stage {stage.name} finished without writing {missing}")
+        seconds[stage.name] = round(time.perf_counter() - start, 2)
+        recorded[stage.name] = {**now, "done": uuid.uuid4().hex}  # a new run: the stages that read it are redone
+        save()
+        say(f"[{i}/{len(chosen)}] {stage.name}: {seconds[stage.name]:.1f} s")
+        atomic_write_text(out / TIMINGS_FILE, json.dumps({**_read_json(out / TIMINGS_FILE), **seconds}, indent=1))
+    if skipped:
+        say(f"{skipped} of {len(chosen)} stages done before with the same inputs: skipped")
+    return seconds
+
+
+def group_seconds(out: str | Path) -> dict[str, float]:
+    """Wall seconds per stage group, summed over the stages' latest runs recorded in ``out``."""
+    totals: dict[str, float] = {}
+    for name, value in _read_json(Path(out) / TIMINGS_FILE).items():
+        group = name.split("/", 1)[0]
+        totals[group] = totals.get(group, 0.0) + float(value)
+    return totals
+
