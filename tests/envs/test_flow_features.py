@@ -9,9 +9,8 @@ import pytest
 import visnav  # noqa: F401
 from visnav.algos.envs import make_vector_env
 from visnav.envs.flow_features import FLOW_FEATURE_SCALE, flow_config_for
+from visnav.envs.optical_flow import FlowConfig, FlowFeatureExtractor
 from visnav.perception import PerceptionWrapper
-from visnav.perception.config import FlowConfig
-from visnav.perception.flow import FlowFeatureExtractor
 
 KEYS = ("rgb", "depth", "state", "flow")
 

@@ -1,4 +1,4 @@
-"""Tests for the sensor-noise models (SPEC §1 "Sensor noise", issue 3)."""
+"""Tests for the sensor-noise models and the per-instance sensor streams."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from visnav.sim.noise import (
     as_noise_config,
     decode_depth_u8,
     encode_depth_u8,
+    sensor_rng,
 )
 
 DEPTH_RANGE = 20.0
@@ -186,6 +187,15 @@ def test_each_call_advances_the_generator_by_one_draw() -> None:
     add_gaussian_snr(np.full((3, 8, 8), 100, np.uint8), 20.0, rng)
     reference.bit_generator.random_raw()
     assert rng.bit_generator.state == reference.bit_generator.state
+
+
+def test_sensor_rng_is_the_seeds_first_child_stream_apart_from_its_scenario_stream() -> None:
+    draws = sensor_rng(7).bit_generator.random_raw(4)
+    np.testing.assert_array_equal(draws, sensor_rng(7).bit_generator.random_raw(4))
+    child = np.random.default_rng(np.random.SeedSequence(7).spawn(1)[0])
+    np.testing.assert_array_equal(draws, child.bit_generator.random_raw(4))
+    assert not np.array_equal(draws, np.random.default_rng(7).bit_generator.random_raw(4))
+    assert not np.array_equal(draws, sensor_rng(8).bit_generator.random_raw(4))
 
 
 def test_apply_noise_leaves_inputs_untouched_and_returns_new_arrays() -> None:

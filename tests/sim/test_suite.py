@@ -11,7 +11,8 @@ import pytest
 
 import visnav  # noqa: F401  (registers the env IDs)
 from visnav.config import ConfigError
-from visnav.envs.suite_source import SuiteSource, render_instance_png, suite_env_kwargs
+from visnav.envs.preview import render_instance_png
+from visnav.envs.suite_source import SuiteSource, suite_env_kwargs
 from visnav.sim import suite as S
 from visnav.sim import world as W
 from visnav.sim.scenarios import generate
@@ -183,7 +184,7 @@ def test_unknown_names_raise():
 
 def test_suite_source_draw_and_iteration():
     env = gym.make("VisNav-Suite-v0", split="test")
-    src = env.unwrapped._source
+    src = env.unwrapped.source
     assert isinstance(src, SuiteSource) and len(src) == 200
     test_ids = {s.id for s in S.get_suite("sim", "test")}
     rng = np.random.default_rng(0)
@@ -215,7 +216,7 @@ def test_single_instance_and_group_selection():
     assert info["scenario"]["id"] == "rob-0000"
     env.close()
     env = gym.make("VisNav-Suite-v0", suite="extreme/thick_fog", split="train", noise=S.EXTREME_NOISE)
-    assert len(env.unwrapped._source) == 80
+    assert len(env.unwrapped.source) == 80
     env.close()
 
 

@@ -31,7 +31,7 @@ def _list(args: argparse.Namespace) -> None:
 
 
 def _show(args: argparse.Namespace) -> None:
-    from visnav.envs.suite_source import render_instance_png
+    from visnav.envs.preview import render_instance_png
     from visnav.sim.suite import find_instance
 
     try:

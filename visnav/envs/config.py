@@ -16,10 +16,9 @@ from visnav.sim.robot import RobotConfig
 from visnav.sim.scenarios import LAYOUT_KINDS
 
 OBSERVATION_KEYS = ("rgb", "depth", "state")
-#: keys an observation may also hold when asked for (see :mod:`visnav.envs.route`, :mod:`visnav.envs.past_depth`,
-#: :mod:`visnav.envs.depth_scan` and :mod:`visnav.envs.flow_features`; ``objects`` is privileged ground truth,
-#: :mod:`visnav.envs.objects`)
-OPTIONAL_OBSERVATION_KEYS = ("route", "past_depth", "objects", "scan", "flow")
+#: keys an observation may also hold when asked for (see :mod:`visnav.envs.route` and
+#: :mod:`visnav.envs.flow_features`; ``objects`` is privileged ground truth, :mod:`visnav.envs.objects`)
+OPTIONAL_OBSERVATION_KEYS = ("route", "objects", "flow")
 
 
 @dataclass(frozen=True)
@@ -56,22 +55,14 @@ class EnvConfig:
         robot: robot model.
         reward: reward terms.
         action: action part (``discrete | continuous | interpolation``).
-        observation_keys: which of ``rgb, depth, state`` (and the optional ``route``, ``past_depth``,
-            ``objects``, ``scan``, ``flow``) the observation holds.
-        past_depth_lag: decisions between ``past_depth`` and ``depth`` (only with that key).
-        stuck_timeout_s: end an episode (a time-out, ``info["stuck"]``) once the robot has stood still
-            this many seconds (:mod:`visnav.envs.stuck`); ``None`` = only the time limit.
+        observation_keys: which of ``rgb, depth, state`` (and the optional ``route``, ``objects``,
+            ``flow``) the observation holds.
         weather: preset name (``sunny | rain | fog``) or explicit CARLA-style parameters.
         lighting: preset name (``day | night | tunnel``) or explicit parameters.
         noise: sensor noise (all off by default).
         scenario: fixes parts of the drawn scenarios.
         split: suite layout only: ``train | test``.
         suite: suite layout only: named suite (``train_test`` = the 1,000-instance suite).
-        curriculum: suite layout only: share of the draws that favour what the learner fails (a
-            curriculum over the suite, prioritised level replay as in Jiang et al. 2021): with this
-            probability an instance's (layout, obstacle, lighting) combination is drawn in proportion
-            to the failure rate of this env's episodes on it so far (Laplace-smoothed, ½ before any),
-            then an instance of it uniformly; otherwise uniformly. 0 = uniform draws.
     """
 
     layout: str = "straight"
@@ -80,15 +71,12 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     action: ActionConfig = field(default_factory=ActionConfig)
     observation_keys: tuple[str, ...] = OBSERVATION_KEYS
-    past_depth_lag: int = 3
-    stuck_timeout_s: float | None = None
     weather: str | WeatherParameters = "sunny"
     lighting: str | LightingParameters = "day"
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     scenario: ScenarioOverrides = field(default_factory=ScenarioOverrides)
     split: str = "train"
     suite: str = "train_test"
-    curriculum: float = 0.0
 
     def __post_init__(self) -> None:
         if self.layout not in (*LAYOUT_KINDS, "suite"):
@@ -99,18 +87,10 @@ class EnvConfig:
                 raise ConfigError(f"observation_keys: unknown key {key!r} (known: {', '.join(known)})")
         if not self.observation_keys:
             raise ConfigError("observation_keys: at least one key is needed")
-        if self.past_depth_lag < 1:
-            raise ConfigError(f"past_depth_lag: {self.past_depth_lag} must be at least 1")
-        if self.stuck_timeout_s is not None and self.stuck_timeout_s <= 0:
-            raise ConfigError(f"stuck_timeout_s: {self.stuck_timeout_s} must be positive (or null = off)")
         if isinstance(self.weather, str) and self.weather not in WEATHER_PRESETS:
             raise ConfigError(f"weather: {self.weather!r} is not one of {sorted(WEATHER_PRESETS)}")
         if isinstance(self.lighting, str) and self.lighting not in LIGHTING_PRESETS:
             raise ConfigError(f"lighting: {self.lighting!r} is not one of {sorted(LIGHTING_PRESETS)}")
-        if not 0.0 <= self.curriculum <= 1.0:
-            raise ConfigError(f"curriculum: {self.curriculum} is outside [0, 1]")
-        if self.curriculum > 0 and self.layout != "suite":
-            raise ConfigError("curriculum: needs the suite layout (VisNav-Suite-v0)")
         if self.split not in ("train", "test"):
             raise ConfigError(f"split: {self.split!r} is not 'train' or 'test'")
 

@@ -1,37 +1,29 @@
 """The optional ``flow`` observation: optical-flow motion features of the sensed colour stream.
 
-SPEC §4 has the perception front-end turn the 15 fps stream into obstacle-motion trend features with
-OpenCV's DIS optical flow (:class:`visnav.perception.flow.FlowFeatureExtractor`: per cell of a 3×3
-image grid the mean flow, its divergence and the inverse time-to-contact). One frame shows where
-things are, not where they go; the classical planner knows the agents' velocities, and a planner that
-takes every agent as standing drives 88.0 % of the sim test split instead of 96.0 % (docs/training.md,
-session 15). These features hand a policy the motion between consecutive frames as a short vector,
-which it can use without learning to difference two images first (the ``past_depth`` frame, which
-learned slower).
+The perception front-end's obstacle-motion trend features (:class:`visnav.envs.optical_flow.FlowFeatureExtractor`:
+OpenCV's DIS optical flow between consecutive frames, pooled per cell of a 3×3 image grid into the mean
+flow, its divergence and the inverse time-to-contact), one extractor per instance. One frame shows where
+things are, not where they go; these features hand a policy the motion between consecutive frames as a
+short vector.
 
 The flow is computed on the colour frames exactly as the policy receives them (after rain and sensor
 noise), so a robot computes the same from its camera; the first frame of an episode has no
 predecessor and gives zeros. Each feature is divided by :data:`FLOW_FEATURE_SCALE`, about its standard
 deviation while driving the training split, so that the policy's vector input is of unit scale like the
-standardised ``state``, and clipped to ``±STATE_CLIP``. Off by default (SPEC §2: extra keys only when
-asked for); ask for it with ``observation_keys=(..., "flow")``.
+standardised ``state``, and clipped to ``±STATE_CLIP``. Off by default; ask for it with
+``observation_keys=(..., "flow")``.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from visnav.perception.config import FlowConfig
-from visnav.perception.flow import FlowFeatureExtractor
-from visnav.perception.pipeline import FLOW_KEY
+from visnav.envs.config import EnvConfig
+from visnav.envs.optical_flow import FlowConfig, FlowFeatureExtractor
 from visnav.sim.kernels import STATE_CLIP
 
-if TYPE_CHECKING:
-    from visnav.envs.config import EnvConfig
-
-__all__ = ["FLOW_KEY", "FLOW_FEATURE_SCALE", "FlowFeatures", "flow_config_for"]
+#: the observation key of the motion features (in the env and in the perception pipeline)
+FLOW_KEY = "flow"
 
 #: per region: mean flow x, y (image widths / s), divergence, inverse time-to-contact (1 / s); the standard
 #: deviations of 3 episodes of random driving on the training split (0.21, 0.10, 0.61, 0.43), rounded

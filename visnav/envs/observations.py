@@ -1,9 +1,4 @@
-"""The observation keys of the visnav envs: their spaces and how a batch of them is assembled.
-
-The single env (:class:`~visnav.envs.nav_env.VisNavEnv`) and the native vector env
-(:class:`~visnav.envs.vector.VisNavVectorEnv`) both build their observations here, so a key added
-once is the same in both (the single env is a batch of one).
-"""
+"""The observation keys of the visnav envs: their spaces and how a batch of them is assembled."""
 
 from __future__ import annotations
 
@@ -11,10 +6,8 @@ import numpy as np
 from gymnasium import spaces
 
 from visnav.envs.config import EnvConfig
-from visnav.envs.depth_scan import SCAN_KEY, DepthScan
 from visnav.envs.flow_features import FLOW_KEY, FlowFeatures, flow_config_for
 from visnav.envs.objects import OBJECTS_DIM, nearest_objects
-from visnav.envs.past_depth import PAST_DEPTH_KEY, PastDepth
 from visnav.envs.route import ROUTE_DIM, route_points
 from visnav.sim.kernels import STATE_CLIP
 from visnav.sim.simulator import BatchSimulator
@@ -29,8 +22,6 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
         "state": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(8,), dtype=np.float32),
         "route": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(ROUTE_DIM,), dtype=np.float32),
         "objects": spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(OBJECTS_DIM,), dtype=np.float32),
-        PAST_DEPTH_KEY: spaces.Box(0, 255, shape=(1, h, w), dtype=np.uint8),
-        SCAN_KEY: spaces.Box(0.0, 1.0, shape=(w,), dtype=np.float32),
         FLOW_KEY: spaces.Box(-STATE_CLIP, STATE_CLIP, shape=(flow_config_for(cfg).feature_dim,), dtype=np.float32),
     }
     return spaces.Dict({k: parts[k] for k in cfg.observation_keys})
@@ -39,8 +30,8 @@ def observation_space(cfg: EnvConfig) -> spaces.Dict:
 class ObservationAssembler:
     """Turns the sensed frames of a batch of instances into their observation dicts.
 
-    Keeps the per-instance history that some keys need (the past depth frame, the optical flow's
-    previous frame), so one assembler serves one env's ``n`` instances for its whole life.
+    Keeps the per-instance history that the ``flow`` key needs (each instance's previous frame), so
+    one assembler serves one env's ``n`` instances for its whole life.
 
     Args:
         cfg: the env's config (its ``observation_keys`` decide what is computed).
@@ -49,8 +40,6 @@ class ObservationAssembler:
 
     def __init__(self, cfg: EnvConfig, n: int) -> None:
         self.keys = cfg.observation_keys
-        self._past_depth = PastDepth.for_config(cfg, n)
-        self._scan = DepthScan.for_config(cfg)
         self._flow = FlowFeatures.for_config(cfg, n)
 
     def __call__(self, sim: BatchSimulator, sel: np.ndarray, rgb: np.ndarray, depth: np.ndarray,
@@ -62,18 +51,14 @@ class ObservationAssembler:
             sel: instance indices.
             rgb: their sensed colour frames (len(sel), 3, H, W).
             depth: their sensed depth frames (len(sel), 1, H, W).
-            start: their episodes just began (the history keys restart); otherwise every instance
-                has stepped and ``sel`` covers all of them.
+            start: their episodes just began (the flow restarts); otherwise every instance has
+                stepped and ``sel`` covers all of them.
         """
         obs = {"rgb": rgb, "depth": depth, "state": sim.state[sel].copy()}
         if "route" in self.keys:
             obs["route"] = route_points(sim, sel)
         if "objects" in self.keys:
             obs["objects"] = nearest_objects(sim, sel)
-        if self._past_depth is not None:
-            obs[PAST_DEPTH_KEY] = self._past_depth.start(sel, depth) if start else self._past_depth.push(depth)
-        if self._scan is not None:
-            obs[SCAN_KEY] = self._scan(depth)
         if self._flow is not None:
             obs[FLOW_KEY] = self._flow.start(sel, rgb) if start else self._flow.push(rgb)
         return {k: obs[k] for k in self.keys}

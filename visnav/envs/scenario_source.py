@@ -41,14 +41,6 @@ class ScenarioSource(Protocol):
         ...
 
 
-def report_outcome(source: ScenarioSource, instance: Instance, success: bool) -> None:
-    """Tell ``source`` how an episode on ``instance`` ended, if it keeps a curriculum (only
-    :class:`~visnav.envs.suite_source.SuiteSource` does; other sources draw without feedback)."""
-    report = getattr(source, "report", None)
-    if report is not None:
-        report(instance, success)
-
-
 class _WorldCache:
     """LRU of generated worlds, so repeated instances (the suite, fixed seeds) skip generation.
 

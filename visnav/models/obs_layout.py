@@ -16,8 +16,7 @@ SINGLE_KEY = "obs"
 #: visnav's keys come first, in this order, whatever order the Dict space keeps (Gymnasium sorts
 #: the keys of a plain dict): the image stack is always RGB then depth, and the ONNX inputs are
 #: ``rgb, depth, state, ...``.
-CANONICAL_ORDER = ("rgb", "depth", "past_depth", "state", "route", "scan", "objects", "flow", "rgb_history",
-                   "depth_history")
+CANONICAL_ORDER = ("rgb", "depth", "state", "route", "objects", "flow", "rgb_history", "depth_history")
 
 
 def ordered_keys(keys: list[str]) -> list[str]:

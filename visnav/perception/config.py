@@ -1,4 +1,5 @@
-"""Typed configuration of the perception front-end (preprocessing, optical flow, frame history)."""
+"""Typed configuration of the perception front-end's preprocessing (the optical flow's is
+:class:`visnav.envs.optical_flow.FlowConfig`)."""
 
 from __future__ import annotations
 
@@ -59,44 +60,3 @@ class PreprocessConfig:
             raise ValueError(f"unknown depth_filter {self.depth_filter!r}")
         if self.clahe_clip_limit <= 0 or self.clahe_tile_px < 4:
             raise ValueError("clahe_clip_limit must be > 0 and clahe_tile_px >= 4")
-
-
-@dataclass(frozen=True)
-class FlowConfig:
-    """Optical-flow motion features (OpenCV DIS) computed between consecutive frames.
-
-    Attributes:
-        grid_rows: rows of the region grid the features are pooled over.
-        grid_cols: columns of the region grid (3 = left / centre / right).
-        fps: frame rate of the stream; converts per-frame quantities to per-second ones.
-        preset: DIS preset, ``"ultrafast"``, ``"fast"`` or ``"medium"``.
-        finest_scale: finest pyramid level DIS refines to (0 = full resolution, 1 = half, ...).
-            ``None`` = automatic: the level about 32 px wide (64 px → 1, 128/160 px → 2). OpenCV
-            itself drops the presets' finest scale to 0 on small frames, which made 64×64 flow
-            4× slower than 128×128 for no accuracy that the region features need.
-        clip: features are clipped to ``[-clip, clip]`` so that a flow failure (e.g. a sudden
-            tunnel brightness change) cannot produce unbounded inputs.
-    """
-
-    grid_rows: int = 3
-    grid_cols: int = 3
-    fps: float = 15.0
-    preset: Literal["ultrafast", "fast", "medium"] = "fast"
-    finest_scale: int | None = None
-    clip: float = 10.0
-
-    #: features per region: mean flow x, mean flow y, divergence, inverse time-to-contact.
-    FEATURES_PER_REGION = 4
-
-    def __post_init__(self) -> None:
-        if self.grid_rows < 1 or self.grid_cols < 1:
-            raise ValueError("grid_rows and grid_cols must be >= 1")
-        if self.preset not in ("ultrafast", "fast", "medium"):
-            raise ValueError(f"unknown DIS preset {self.preset!r}")
-        if self.fps <= 0 or self.clip <= 0:
-            raise ValueError("fps and clip must be positive")
-
-    @property
-    def feature_dim(self) -> int:
-        """Length of the flow feature vector."""
-        return self.grid_rows * self.grid_cols * self.FEATURES_PER_REGION

@@ -8,14 +8,14 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from visnav.perception.config import FlowConfig, PreprocessConfig
-from visnav.perception.flow import FlowFeatureExtractor
+from visnav.envs.flow_features import FLOW_KEY
+from visnav.envs.optical_flow import FlowConfig, FlowFeatureExtractor
+from visnav.perception.config import PreprocessConfig
 from visnav.perception.history import FrameHistory
 from visnav.perception.preprocess import Preprocessor, rgb_to_unit_chw
 from visnav.sim.camera import CameraConfig
 
-#: extra observation keys the pipeline can add
-FLOW_KEY = "flow"
+#: extra observation keys the pipeline can add (besides :data:`~visnav.envs.flow_features.FLOW_KEY`)
 RGB_HISTORY_KEY = "rgb_history"
 DEPTH_HISTORY_KEY = "depth_history"
 

@@ -8,7 +8,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
-from visnav.perception.config import FlowConfig, PreprocessConfig
+from visnav.envs.optical_flow import FlowConfig
+from visnav.perception.config import PreprocessConfig
 from visnav.perception.pipeline import PerceptionPipeline
 from visnav.perception.wrapper import find_camera
 from visnav.sim.camera import CameraConfig

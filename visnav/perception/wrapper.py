@@ -7,7 +7,8 @@ from typing import Any
 import gymnasium as gym
 from gymnasium import spaces
 
-from visnav.perception.config import FlowConfig, PreprocessConfig
+from visnav.envs.optical_flow import FlowConfig
+from visnav.perception.config import PreprocessConfig
 from visnav.perception.pipeline import PerceptionPipeline
 from visnav.sim.camera import CameraConfig
 

@@ -27,6 +27,10 @@ draw), rescaled to unit variance; the table covers ±4.3σ, so values beyond tha
 Consequences: same generator state → the same output bytes (on any little-endian machine); each call
 advances the generator by exactly one 64-bit draw.
 
+The envs give every scenario instance its own generator, :func:`sensor_rng` of the instance's seed, and
+draw its rain and sensor noise from it alone, so an instance's frames do not depend on the other
+instances it is batched with.
+
 All functions work on channel-first arrays — RGB ``(3, H, W)`` uint8, depth ``(1, H, W)`` uint8,
 metric depth ``(H, W)`` float — and on batches of them with any number of leading dimensions.
 They return new arrays (or write to ``out=``) and never modify their input.
@@ -54,6 +58,7 @@ __all__ = [
     "as_noise_config",
     "decode_depth_u8",
     "encode_depth_u8",
+    "sensor_rng",
 ]
 
 DEFAULT_DEPTH_SIGMA_AT_RANGE = 0.3
@@ -166,6 +171,19 @@ def _normal_quantile_table() -> np.ndarray:
     table = table.astype(np.float32)
     table.setflags(write=False)
     return table
+
+
+def sensor_rng(seed: int) -> np.random.Generator:
+    """The sensor-randomness generator (rain and sensor noise) of a scenario instance seeded ``seed``.
+
+    It is child 0 of the seed's :class:`numpy.random.SeedSequence`
+    (``SeedSequence(seed, spawn_key=(0,))``, PCG64), a stream independent of ``default_rng(seed)``, which
+    the envs use for the instance's scenario draws.
+
+    Args:
+        seed: the instance's seed (a non-negative integer).
+    """
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(0,))))
 
 
 def _draw_key(rng: np.random.Generator) -> np.uint64:

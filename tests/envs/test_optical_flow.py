@@ -5,8 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from visnav.perception import DenseFlow, FlowConfig, FlowFeatureExtractor
-from visnav.perception.flow import auto_finest_scale
+from visnav.envs.optical_flow import DenseFlow, FlowConfig, FlowFeatureExtractor, auto_finest_scale
 
 
 def textured(height: int = 96, width: int = 96, seed: int = 0) -> np.ndarray:
