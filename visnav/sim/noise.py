@@ -47,6 +47,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from visnav.config import from_dict
+
 __all__ = [
     "DEFAULT_DEPTH_SIGMA_AT_RANGE",
     "NoiseConfig",
@@ -148,8 +150,6 @@ def as_noise_config(noise: NoiseConfig | Mapping[str, Any] | None) -> NoiseConfi
     if isinstance(noise, NoiseConfig):
         return noise
     if isinstance(noise, Mapping):
-        from visnav.config import from_dict
-
         return from_dict(NoiseConfig, noise, prefix="noise")
     raise TypeError(f"noise must be a NoiseConfig, a mapping of its fields or None, got {type(noise).__name__}")
 
@@ -162,6 +162,7 @@ def as_noise_config(noise: NoiseConfig | Mapping[str, Any] | None) -> NoiseConfi
 @functools.cache
 def _normal_quantile_table() -> np.ndarray:
     """``Φ⁻¹((k + ½) / 2¹⁶)`` for k = 0..2¹⁶−1, rescaled to exactly zero mean and unit variance."""
+    # lazy: scipy.special takes about a second to import, and only a noisy env ever needs the table
     from scipy.special import ndtri
 
     n = 1 << _QUANTILE_BITS
