@@ -18,7 +18,6 @@ import importlib
 import json
 import random
 from collections.abc import Mapping
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +29,7 @@ from visnav.algos import ALGORITHMS, available_algorithms
 from visnav.algos.checkpoint import latest_checkpoint
 from visnav.algos.config import CommonConfig
 from visnav.config import ConfigError, from_dict, load_yaml, to_dict
-from visnav.eval.runner import Evaluator
+from visnav.eval.runner import training_evaluator
 from visnav.util import versions
 
 
@@ -127,8 +126,7 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
     saved.write_text(yaml.safe_dump({"algo": algo, **to_dict(cfg)}, sort_keys=False))
     (out / "versions.json").write_text(json.dumps({**versions(), "seed": cfg.seed}, indent=2))
     seed_everything(cfg.seed)
-    run = Run(algo, cfg, out, resume=resume, evaluator=partial(Evaluator, cfg.env_id, episodes=cfg.eval_episodes,
-                                                                seed=cfg.eval_seed, vectorization=cfg.vectorization))
+    run = Run(algo, cfg, out, resume=resume, evaluator=training_evaluator(cfg))
     try:
         result = importlib.import_module(ALGORITHMS[algo]).train(cfg, run)
     finally:

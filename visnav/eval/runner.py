@@ -35,6 +35,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Protocol
 
 import numpy as np
@@ -528,6 +529,13 @@ class Evaluator:
         for env, _ in self._envs:
             env.close()
         self._envs = []
+
+
+def training_evaluator(cfg: Any) -> Callable[[dict[str, Any]], Evaluator]:
+    """The evaluator factory :class:`visnav.algos.run.Run` calls with its evaluation env's options: ``cfg``'s
+    ``eval_episodes`` scenarios from ``eval_seed`` on (a :class:`~visnav.algos.config.CommonConfig`)."""
+    return partial(Evaluator, cfg.env_id, episodes=cfg.eval_episodes, seed=cfg.eval_seed,
+                   vectorization=cfg.vectorization)
 
 
 def summarize(episodes: Sequence[Episode]) -> dict[str, float]:
