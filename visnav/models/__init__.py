@@ -8,7 +8,8 @@ from visnav.models.policy import (
     build_policy,
     visnav_observation_space,
 )
-from visnav.models.registry import FEATURE_DIM, available_encoders, build_encoder, register_encoder
+from visnav.models.registration import FEATURE_DIM, register_encoder
+from visnav.models.registry import available_encoders, build_encoder
 
 __all__ = [
     "FEATURE_DIM",

@@ -8,7 +8,7 @@ import torch
 import torch.nn as nn
 
 from visnav.models.init import he_normal_
-from visnav.models.registry import FEATURE_DIM, register_encoder
+from visnav.models.registration import FEATURE_DIM, register_encoder
 
 
 @register_encoder("mlp")

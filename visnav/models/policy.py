@@ -13,7 +13,8 @@ from gymnasium import spaces
 
 from visnav.models.init import he_normal_, xavier_normal_
 from visnav.models.obs_layout import ObservationLayout, encode_observation
-from visnav.models.registry import FEATURE_DIM, build_encoder
+from visnav.models.registration import FEATURE_DIM
+from visnav.models.registry import build_encoder
 
 
 @dataclass(frozen=True)

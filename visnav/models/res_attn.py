@@ -11,7 +11,7 @@ import torch.nn as nn
 
 from visnav.models.init import he_normal_
 from visnav.models.layers import AttentionUnit, Bottleneck, ConvBranch, conv3x3
-from visnav.models.registry import FEATURE_DIM, register_encoder
+from visnav.models.registration import FEATURE_DIM, register_encoder
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from visnav.models.obs_layout import ImageEntry, ObservationLayout, encode_observation
-from visnav.models.registry import FEATURE_DIM, build_encoder
+from visnav.models.registration import FEATURE_DIM
+from visnav.models.registry import build_encoder
 
 
 class VisnavFeaturesExtractor(BaseFeaturesExtractor):
