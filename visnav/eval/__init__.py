@@ -1,1 +1,1 @@
-"""Evaluation: episode records, metrics, statistics and tables."""
+"""Evaluation: the one evaluation loop (runner), episode records, metrics, statistics and tables."""

@@ -140,7 +140,8 @@ class EpisodeTrace:
         reward: Reward received after the action of step ``t``.
         route_progress: Distance travelled along the reference path, metres.
         decision_latency_s: Wall-clock seconds per decision (preprocessing + flow + policy),
-            NaN if not measured.
+            NaN if not measured; for an agent that decides for a whole batch at once, the batch's
+            time divided by its size (the compute per decision, not the wait of one robot).
         planning_latency_s: Wall-clock seconds of the classical planner per decision, NaN
             unless the planner ran.
         obstacle_in_corridor: True when a moving obstacle is in the path corridor and in
