@@ -174,15 +174,16 @@ def test_warm_start_options_are_checked(key, value):
 
 
 @pytest.mark.slow
-def test_warm_start_teaches_the_actor_the_planners_choices(tmp_path):
-    # The learner drives every decision and the planner only labels; the actor's agreement with the
-    # planner's choice must rise well above an untrained actor's (1 in 6 by chance).
+def test_warm_start_fits_the_planners_soft_targets(tmp_path):
+    # Guards that the warm start teaches the actor: the learner drives every decision and the planner only
+    # labels. The cross-entropy has a floor at the targets' own entropy (near-ties on curves keep it ~1.6), so
+    # the test reads the KL divergence to the targets: an untrained actor starts at 0.7-1.6 (seeds 2-4 here),
+    # after 6,000 steps it stays below 0.3 on the learner's own states.
     out = tmp_path / "run"
     train("improved-reinforce", out, env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=6_000,
           num_envs=8, learning_rate=1e-3, reward_scale=0.01, imitation_steps=6_000, imitation_batch_size=64,
           epsilon_start=0.0, epsilon_end=0.0, eval_every=0, eval_episodes=4, seed=2, progress=False,
           checkpoint_every=0, log_every=40)
-    agreement = [v for _, v in metric(out, "charts/planner_agreement")]
-    loss = [v for _, v in metric(out, "losses/imitation_loss")]
-    assert np.mean(agreement[-10:]) > np.mean(agreement[:3]) + 0.2
-    assert np.mean(loss[-10:]) < 0.9 * np.mean(loss[:3])
+    kl = [v for _, v in metric(out, "losses/imitation_kl")]
+    assert len(kl) >= 6_000 // 40  # every update of the run imitated
+    assert np.mean(kl[-10:]) < min(0.45, 0.6 * kl[0])

@@ -244,9 +244,14 @@ class WarmStart:
     def actor_loss(self) -> torch.Tensor:
         """The cross-entropy of this rollout's logits to its labels (consumes what :meth:`label` kept)."""
         logits = torch.cat(self._logits)
-        loss = imitation_loss(logits, torch.from_numpy(np.concatenate(self._soft)))
+        soft = np.concatenate(self._soft)
+        loss = imitation_loss(logits, torch.from_numpy(soft))
         agreement = (logits.argmax(1).numpy() == np.concatenate(self._labels)).mean()
-        self.stats = {"losses/imitation_loss": loss, "charts/planner_agreement": float(agreement)}
+        # the cross-entropy cannot fall below the targets' own entropy (near-ties keep it high); the KL
+        # divergence to them is the part the actor can still learn
+        entropy = -(soft * np.log(np.clip(soft, 1e-30, None))).sum(axis=1).mean()
+        self.stats = {"losses/imitation_loss": loss, "losses/imitation_kl": loss.item() - float(entropy),
+                      "charts/planner_agreement": float(agreement)}
         self._logits, self._labels, self._soft = [], [], []
         return loss
 
