@@ -118,12 +118,25 @@ def test_radial_distortion_changes_image_and_keeps_space():
 
 def test_render_shows_camera_beside_map():
     env = gym.make("VisNav-Urban-v0", render_mode="rgb_array")
-    env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.shape == (256, 512, 3)
-    # left half is the (upscaled) camera frame
+    # left half is the (upscaled) camera frame, as the policy sees it
     cam = env.unwrapped.camera_image()
     assert np.array_equal(frame[::4, :256:4], cam)
+    assert np.array_equal(cam, obs["rgb"].transpose(1, 2, 0))
+
+
+def test_vector_env_renders_instance_0_as_the_single_env_does():
+    kw = {"render_mode": "rgb_array", "weather": "rain"}
+    env = gym.make("VisNav-Urban-v0", **kw)
+    vec = gym.make_vec("VisNav-Urban-v0", num_envs=2, vectorization_mode="vector_entry_point", **kw)
+    env.reset(seed=4)
+    vec.reset(seed=4)
+    for _ in range(10):  # the map's trail grows the same way
+        env.step(0)
+        vec.step(np.array([0, 2]))
+    np.testing.assert_array_equal(env.render(), vec.render())
 
 
 def test_unknown_kwarg_is_rejected_by_name():
@@ -151,7 +164,7 @@ def test_vector_env_matches_single_envs():
         vobs, vrew, vterm, vtrunc, vinfo = vec.step(acts)
         for i, env in enumerate(singles):
             o, r, term, trunc, info = env.step(int(acts[i]))
-            assert r == pytest.approx(vrew[i])
+            assert r == vrew[i]
             assert term == vterm[i] and trunc == vtrunc[i]
             if term or trunc:
                 np.testing.assert_array_equal(vinfo["final_obs"][i]["rgb"], o["rgb"])
