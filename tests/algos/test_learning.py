@@ -8,7 +8,7 @@ import pytest
 
 from tests.algos.conftest import FAST_ENV, metric
 from visnav.algos.envs import make_vector_env
-from visnav.algos.evaluation import Evaluator
+from visnav.eval.runner import Evaluator
 from visnav.algos.torch_base import decide, make_policy
 from visnav.train import seed_everything, train
 
@@ -47,7 +47,7 @@ def test_improved_reinforce_learns_straight_road(tmp_path):
 def test_improved_reinforce_trains_cartpole(tmp_path):
     t0 = time.perf_counter()
     result = train("improved-reinforce", tmp_path / "cp", env_id="CartPole-v1", total_steps=150_000, num_envs=16,
-                   n_steps=16, gae_lambda=0.95, normalize_advantage=True, learning_rate=1e-3, anneal_lr=True,
+                   n_steps=16, gae_lambda=0.95, learning_rate=1e-3, anneal_lr=True,
                    reward_scale=0.01, ent_coef=0.0, epsilon_start=0.05, epsilon_end=0.0, eval_every=0,
                    eval_episodes=16, seed=0, torch_threads=1, progress=False, checkpoint_every=0)
     assert time.perf_counter() - t0 < 120
