@@ -73,7 +73,7 @@ def test_changed_inputs_redo_that_stage_and_those_that_read_it(tmp_path):
     # a stage recorded by no earlier run counts as changed: its old outputs are not trusted, and the
     # stages that read them are redone after it
     recorded = json.loads((tmp_path / INPUTS_FILE).read_text())
-    del recorded["make/a"]
+    recorded["make/a"] = "a fingerprint in an older form"
     (tmp_path / INPUTS_FILE).write_text(json.dumps(recorded))
     again = Job(tmp_path, b=5)
     run_stages(tmp_path, again.stages())

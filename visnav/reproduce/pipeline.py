@@ -123,7 +123,9 @@ def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] |
     out.mkdir(parents=True, exist_ok=True)
     say = log or (lambda line: None)
     prints = fingerprints(stages)
-    recorded: dict[str, dict[str, Any]] = _read_json(out / INPUTS_FILE)
+    # an entry in another form (a folder written by an older visnav) counts as never recorded
+    recorded: dict[str, dict[str, Any]] = {k: v for k, v in _read_json(out / INPUTS_FILE).items()
+                                           if isinstance(v, dict)}
     chosen = [s for s in stages if groups is None or s.group in groups]
     seconds: dict[str, float] = {}
     skipped = 0
