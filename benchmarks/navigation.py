@@ -1,17 +1,17 @@
-"""Navigation quality of trained runs on the suite's test split (issue 7): improved-reinforce vs PPO.
+"""Navigation quality of trained runs on the suite's test split : improved-reinforce vs PPO.
 
 For every run folder it evaluates the final checkpoint on the 200 out-of-distribution test scenarios
-of the ``sim`` suite (``visnav.eval.runner``, every SPEC §6 metric, JSONL records), reads the
+of the ``sim`` suite (``visnav.eval.runner``, every metric of docs/metrics.md, JSONL records), reads the
 training-time evaluations (``eval/success_rate`` on the same 200 scenarios, ``eval/train_wall_s``:
 training wall-clock without evaluations) and writes:
 
-* ``navigation_runs.md`` / ``.csv``: one row per run (SPEC §6 metrics, training wall-clock, the
+* ``navigation_runs.md`` / ``.csv``: one row per run (the docs/metrics.md metrics, training wall-clock, the
   step and wall-clock of the first evaluation at ≥ 90 % success);
 * ``navigation_summary.md`` / ``.csv``: per algorithm, seeds as the unit (mean NSR with a
   t-interval and the stratified-bootstrap interval of :mod:`visnav.eval.statistics`, the IQM with
   its interval);
-* ``navigation_tests.md`` / ``.csv`` (two or more algorithms of at least two seeds each): the SPEC §6
-  tests on the seeds' NSR — one-way ANOVA, Tukey HSD for every pair and the probability of
+* ``navigation_tests.md`` / ``.csv`` (two or more algorithms of at least two seeds each): the
+  statistical tests on the seeds' NSR — one-way ANOVA, Tukey HSD for every pair and the probability of
   improvement with its bootstrap interval;
 * ``navigation_curves.png``: test-split success against training wall-clock;
 * ``records/<run>.jsonl``.
@@ -100,7 +100,7 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def compare(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """SPEC §6 tests between algorithms on the seeds' NSR: one row for the ANOVA, one per pair (Tukey HSD and
+    """Statistical tests between algorithms on the seeds' NSR: one row for the ANOVA, one per pair (Tukey HSD and
     the probability that the first algorithm of the pair beats the second); empty with fewer than two
     algorithms of at least two seeds."""
     groups = {a: np.array([r["nsr"] for r in rows if r["algo"] == a]) for a in sorted({r["algo"] for r in rows})}

@@ -1,4 +1,4 @@
-"""The seed-level comparison of benchmarks/navigation.py (issue 7: improved-reinforce against PPO)."""
+"""The seed-level comparison of benchmarks/navigation.py (improved-reinforce against PPO)."""
 
 from __future__ import annotations
 

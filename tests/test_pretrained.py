@@ -18,7 +18,7 @@ def test_pretrained_is_shipped_small_and_documented():
     folder = pretrained_checkpoint()
     weights = sorted(folder.glob("step_*.safetensors"))
     assert len(weights) == 1
-    assert weights[0].stat().st_size <= 1_000_000  # SPEC §7: ≤ 1 MB of weights after pruning
+    assert weights[0].stat().st_size <= 1_000_000  # the claim: ≤ 1 MB of weights after pruning
     card = (folder / "MODEL_CARD.md").read_text()
     assert "recipe.yaml" in card and "NSR" in card
 

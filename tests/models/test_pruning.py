@@ -51,7 +51,7 @@ def test_half_ratio_halves_the_residual_trunk(encoder, width):
 def test_without_the_pass_through_pruner_the_trunk_silently_stays_unpruned():
     policy = make_policy("res_attn_lite")
     report = prune_policy(policy, ratio=0.5, pass_through_spatial_attention=False)
-    assert trunk_widths(policy) == {64}  # the claim of SPEC §4, verified
+    assert trunk_widths(policy) == {64}  # the claimed uniform trunk width, verified
     assert report.params_after > report.params_before * 0.5  # only side branches were pruned
 
 

@@ -1,4 +1,4 @@
-"""The scenario suite (SPEC §3): mix, OOD split, manifest, named suites, SuiteSource."""
+"""The scenario suite: mix, OOD split, manifest, named suites, SuiteSource."""
 
 from __future__ import annotations
 

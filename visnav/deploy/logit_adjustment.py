@@ -1,7 +1,7 @@
 """Post-hoc logit adjustment: take the policy's average preference for each action out of its greedy choice.
 
 An imitator of soft targets learns an output that is close to uniform wherever the planner's first-action
-costs nearly tie (docs/training.md, sessions 9 and 11), and its arg-max then falls on the action it favours
+costs nearly tie (docs/research-log.md), and its arg-max then falls on the action it favours
 on average — straight — where the planner would already drift aside. Logit adjustment (Menon et al. 2021,
 "Long-tail learning via logit adjustment") removes a learned class prior from a classifier's scores:
 ``logits(a) − τ · log π̄(a)``, with π̄ the policy's mean action distribution over the states it drives
