@@ -6,12 +6,22 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import DDPG, DQN, PPO, SAC
 
+from visnav.algos.checkpoint import CheckpointError, load_checkpoint, module_state
+from visnav.algos.envs import make_vector_env
+from visnav.algos.sb3_base import policy_name
+from visnav.algos.torch_base import load_policy, obs_tensor
 from visnav.config import ConfigError
 from visnav.envs.decision import DecisionRule
+from visnav.models.sb3 import VisnavFeaturesExtractor
+from visnav.pretrained import resolve
+from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION
 
 # env options a trained policy depends on (its input); the rest may change at evaluation
-POLICY_ENV_KEYS = ("width", "height", "hfov_deg", "k1", "k2", "observation_keys", "past_depth_lag", "action_mode",
+POLICY_ENV_KEYS = ("width", "height", "hfov_deg", "k1", "k2", "observation_keys", "action_mode",
                    "camera")
 
 
@@ -44,13 +54,11 @@ class PolicyAgent:
         """The policy has no memory between steps."""
 
     def _batch(self, obs: dict[str, np.ndarray]):
-        from visnav.algos.torch_base import obs_tensor
 
         return obs_tensor({k: np.asarray(v)[None] for k, v in obs.items()})
 
     def logits(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The actor's action logits (n_actions,) for one raw observation (what the decision rule reads)."""
-        import torch
 
         with torch.no_grad():
             return self.policy(self._batch(obs))[0][0].numpy()
@@ -60,7 +68,6 @@ class PolicyAgent:
 
         ``deterministic=False`` samples a discrete action from the softmax (arg-max rule only).
         """
-        import torch
 
         if not deterministic and self.continuous:
             raise ValueError("the interpolation decision rule is deterministic; sample with decision 'argmax'")
@@ -79,9 +86,6 @@ class PolicyAgent:
         decision rule; ``active`` (the instances an evaluation still records) does not change them.
         :meth:`value_batch` of the same observation object reuses the pass.
         """
-        import torch
-
-        from visnav.algos.torch_base import obs_tensor
 
         del active
         with torch.no_grad():
@@ -91,9 +95,7 @@ class PolicyAgent:
 
     def value_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """:meth:`value` for a batch (N,), reusing :meth:`act_batch`'s forward pass of the same observation."""
-        import torch
 
-        from visnav.algos.torch_base import obs_tensor
 
         if self.meta.get("algo") == "reinforce":
             return np.full(len(next(iter(obs.values()))), np.nan)
@@ -118,7 +120,6 @@ class PolicyAgent:
         returns, so its value head keeps its initial weights and means nothing; it reports NaN.
         After ``act(obs)`` the value of that same observation object costs no second forward pass.
         """
-        import torch
 
         if self.meta.get("algo") == "reinforce":
             return float("nan")
@@ -152,7 +153,6 @@ def nearest_discrete_action(command: np.ndarray, max_speed: float = 4.0) -> int:
     continuous-control policy did in the terms of the discrete metrics (stability, decision accuracy);
     the continuous command itself is what the env executes.
     """
-    from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION
 
     a = np.clip(np.asarray(command, dtype=np.float64).reshape(-1), -1.0, 1.0)
     if (a[1] + 1.0) * 0.5 * max_speed < BRAKE_BELOW_MPS:
@@ -181,8 +181,6 @@ class SB3Agent:
     """
 
     def __init__(self, policy: Any, algo: str, env_kwargs: dict[str, Any], meta: dict[str, Any]) -> None:
-        from gymnasium import spaces
-
         self.policy = policy
         self.algo = algo
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k in POLICY_ENV_KEYS}
@@ -194,7 +192,6 @@ class SB3Agent:
 
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int | np.ndarray:
         """The policy's action for one raw observation (``int``, or a float32 array if continuous)."""
-        import torch
 
         with torch.no_grad():
             action, _ = self.policy.predict(obs, deterministic=deterministic)
@@ -210,8 +207,6 @@ class SB3Agent:
 
     def value(self, obs: dict[str, np.ndarray]) -> float:
         """The critic's value of ``obs`` under the greedy policy (see the class docstring)."""
-        import torch
-
         policy = self.policy
         with torch.no_grad():
             tensor, _ = policy.obs_to_tensor(obs)
@@ -225,8 +220,6 @@ class SB3Agent:
 
 
 def _sb3_policy_class(algo: str):
-    from stable_baselines3 import DDPG, DQN, PPO, SAC
-
     return {"ppo": PPO, "transformer-ppo": PPO, "sac": SAC, "ddpg": DDPG, "dqn": DQN}[algo]
 
 
@@ -240,10 +233,6 @@ def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any]) -> SB3Agent:
     Raises:
         visnav.algos.checkpoint.CheckpointError: the tensors do not fit the rebuilt policy.
     """
-    from visnav.algos.checkpoint import CheckpointError, module_state
-    from visnav.algos.envs import make_vector_env
-    from visnav.algos.sb3_base import policy_name
-    from visnav.models.sb3 import VisnavFeaturesExtractor
 
     algo, cfg = meta["algo"], meta["config"]
     env = make_vector_env(cfg["env_id"], 1, cfg.get("env_kwargs") or {}, cfg.get("vectorization", "auto"))
@@ -281,9 +270,6 @@ def load_agent(path: str | Path, decision: DecisionRule | None = None) -> Policy
         visnav.algos.checkpoint.CheckpointError: missing, truncated or corrupt checkpoint.
         visnav.config.ConfigError: a ``decision`` for an SB3 checkpoint.
     """
-    from visnav.algos.checkpoint import load_checkpoint
-    from visnav.algos.torch_base import load_policy
-    from visnav.pretrained import resolve
 
     p = resolve(path)
     if p.is_dir() and (p / "checkpoints").is_dir():

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from visnav.algos.checkpoint import CheckpointError, latest_checkpoint
+
 PRETRAINED_DIR = Path(__file__).parent / "assets" / "pretrained"
 PRETRAINED_NAME = "pretrained"
 RECIPE_FILE = "recipe.yaml"
@@ -21,8 +23,6 @@ def pretrained_checkpoint() -> Path:
     Raises:
         visnav.algos.checkpoint.CheckpointError: this install holds no pretrained checkpoint.
     """
-    from visnav.algos.checkpoint import CheckpointError, latest_checkpoint
-
     if latest_checkpoint(PRETRAINED_DIR) is None:
         raise CheckpointError(f"no pretrained checkpoint in {PRETRAINED_DIR} (see README, 'Pretrained policy')")
     return PRETRAINED_DIR

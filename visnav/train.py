@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib
 import json
 import random
+import textwrap
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,8 @@ import yaml
 
 from visnav.algos import ALGORITHMS, available_algorithms
 from visnav.algos.checkpoint import latest_checkpoint
-from visnav.algos.config import CommonConfig
+from visnav.algos.config import CommonConfig, field_docs
+from visnav.algos.run import Run
 from visnav.config import ConfigError, from_dict, load_yaml, to_dict
 from visnav.eval.runner import training_evaluator
 from visnav.util import versions
@@ -66,10 +68,6 @@ def resolve_config(algo: str, *layers: Mapping[str, Any] | None) -> CommonConfig
 
 def default_config_yaml(algo: str, header: str = "") -> str:
     """``algo``'s default config as commented YAML (each key preceded by its field docstring)."""
-    import textwrap
-
-    from visnav.algos.config import field_docs
-
     cls = config_class(algo)
     docs = field_docs(cls)
     lines = [f"# visnav train --algo {algo}: {header}".rstrip(": "),
@@ -106,8 +104,6 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
         ConfigError: bad config; a non-empty run folder without ``resume``.
         CheckpointError: the checkpoint to resume from is truncated or corrupt.
     """
-    from visnav.algos.run import Run
-
     out = Path(out)
     layers: list[Mapping[str, Any] | None] = []
     saved = out / "config.yaml"

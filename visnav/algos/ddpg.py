@@ -15,6 +15,7 @@ import numpy as np
 from stable_baselines3 import DDPG
 from stable_baselines3.common.noise import NormalActionNoise
 
+from visnav.algos.envs import make_vector_env
 from visnav.algos.run import Run
 from visnav.algos.sb3_base import ContinuousOffPolicyConfig, train_sb3
 
@@ -35,8 +36,6 @@ class Config(ContinuousOffPolicyConfig):
 
 def train(cfg: Config, run: Run) -> dict[str, Any]:
     """Trains SB3 DDPG with ``cfg``."""
-    from visnav.algos.envs import make_vector_env
-
     probe = make_vector_env(cfg.env_id, 1, cfg.env_kwargs, cfg.vectorization)
     dim = int(np.prod(probe.single_action_space.shape or (1,)))
     probe.close()

@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from visnav.config import ConfigError
+from visnav.envs.registration import register_envs
 from visnav.models.obs_layout import SINGLE_KEY
 
 
@@ -26,8 +27,7 @@ def resolve_env_id(env_id: str) -> str:
     Raises:
         ConfigError: the module cannot be imported or the ID is not registered.
     """
-    import visnav  # noqa: F401  (registers the VisNav IDs)
-
+    register_envs()  # idempotent: the VisNav IDs also when visnav's root package was not imported
     if ":" in env_id:
         module, env_id = env_id.split(":", 1)
         try:

@@ -27,7 +27,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
+import onnxruntime
 import torch
 from gymnasium import spaces
 from torch.utils.flop_counter import FlopCounterMode
@@ -35,6 +37,8 @@ from torch.utils.flop_counter import FlopCounterMode
 from visnav.deploy import OnnxPolicy, export_onnx
 from visnav.models import build_policy, visnav_observation_space
 from visnav.models.pruning import count_params, prune_policy
+from visnav.perception import FlowConfig, PerceptionPipeline, PreprocessConfig
+from visnav.sim.camera import CameraConfig
 
 ENCODERS = ("paper_cnn", "res_attn", "res_attn_lite", "transformer")
 RESOLUTIONS = ((64, 64), (128, 128))
@@ -134,11 +138,6 @@ def measure_policy(
 
 def measure_perception(height: int, width: int, runs: int, warmup: int) -> dict[str, Any]:
     """Per-frame preprocessing and preprocessing + flow latency on a moving synthetic scene."""
-    import cv2
-
-    from visnav.perception import FlowConfig, PerceptionPipeline, PreprocessConfig
-    from visnav.sim.camera import CameraConfig
-
     rng = np.random.default_rng(0)
     base = cv2.GaussianBlur(rng.random((height + 64, width + 64, 3)).astype(np.float32), (0, 0), 2.0)
     base = cv2.normalize(base, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
@@ -220,8 +219,6 @@ def machine_info() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    import onnxruntime
-
     return {
         "cpu": cpu,
         "date": datetime.date.today().isoformat(),

@@ -27,6 +27,12 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from stable_baselines3 import A2C, PPO
+from stable_baselines3.common.callbacks import BaseCallback
+
+from visnav.algos.envs import make_vector_env
+from visnav.algos.sb3_base import SB3VecEnv, silent_logger
+from visnav.train import train
 
 ENV_ID = "VisNav-Straight-v0"
 NUM_ENVS = 16
@@ -34,8 +40,6 @@ TARGETS = {"ppo": 10.0, "a2c": 3.0}
 
 
 def _improved_reinforce(steps: int, threads: int) -> dict[str, Any]:
-    from visnav.train import train
-
     with tempfile.TemporaryDirectory() as tmp:
         train("improved-reinforce", Path(tmp) / "run", env_id=ENV_ID, total_steps=steps, num_envs=NUM_ENVS,
               eval_every=0, eval_episodes=1, checkpoint_every=0, log_every=max(steps // 10, 1),
@@ -47,12 +51,6 @@ def _improved_reinforce(steps: int, threads: int) -> dict[str, Any]:
 
 
 def _sb3(name: str, n_envs: int, rollouts: int, threads: int) -> dict[str, Any]:
-    from stable_baselines3 import A2C, PPO
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    from visnav.algos.envs import make_vector_env
-    from visnav.algos.sb3_base import SB3VecEnv, silent_logger
-
     torch.set_num_threads(threads)
     env = SB3VecEnv(make_vector_env(ENV_ID, n_envs))
     model = (PPO if name == "ppo" else A2C)("MultiInputPolicy", env, seed=0, device="cpu", verbose=0)

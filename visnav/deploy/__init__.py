@@ -13,6 +13,7 @@ __all__ = ["OUTPUT_NAMES", "OnnxAgent", "OnnxPolicy", "export_onnx", "make_sessi
 
 
 def __getattr__(name: str) -> Any:
+    # lazy: the export needs torch, which a robot-side process (ONNX Runtime only) does not install or load
     if name in ("export_onnx", "OUTPUT_NAMES"):
         from visnav.deploy import onnx_export
 
