@@ -77,7 +77,7 @@ def test_a_scenarios_episode_does_not_depend_on_its_batch(suite):
     one_by_one = evaluate(lambda env: LaneKeeper(), suite, "test", **kwargs)
     env = suite_vector_env(suite, "test", 1, {**get_suite(suite, "test")[3].env_kwargs, **SMALL})
     try:
-        (alone,) = run_batch(env, BatchedLaneKeeper(), [EVAL_SEED + 3], [3], max_steps=150,
+        (alone,) = run_batch(env, BatchedLaneKeeper(), [together[3].extra["env_seed"]], [3], max_steps=150,
                              labels=TraceLabels(suite, "test"))
     finally:
         env.close()
@@ -135,3 +135,18 @@ def test_a_policy_acts_on_a_batch_as_on_each_of_its_observations(tmp_path):
     rows = [{k: v[i] for k, v in obs.items()} for i in range(3)]
     assert agent.act_batch(obs).tolist() == [agent.act(row) for row in rows]
     np.testing.assert_allclose(agent.value_batch(obs), [agent.value(row) for row in rows], rtol=1e-5)
+
+
+def test_a_group_gives_each_scenario_the_seed_and_episode_it_has_in_the_whole_suite():
+    # reproduce evaluates suite groups (sim/curve), visnav evaluate the whole suite: one figure per scenario
+    group = evaluate(lambda env: BatchedLaneKeeper(), "sim/curve", "test", episodes=4, env_kwargs=SMALL,
+                     progress=False)
+    ids = [si.id for si in get_suite("sim", "test")]
+    first = min(ids.index(t.scenario_id) for t in group)  # the suite lists its groups one after the other
+    whole = {t.scenario_id: t for t in evaluate(lambda env: BatchedLaneKeeper(), "sim", "test", episodes=first + 4,
+                                                  env_kwargs=SMALL, progress=False)}
+    assert [t.scenario_id for t in group] == [si.id for si in get_suite("sim/curve", "test")[:4]]
+    for t in group:
+        ref = whole[t.scenario_id]
+        assert t.extra["env_seed"] == ref.extra["env_seed"] == EVAL_SEED + ids.index(t.scenario_id)
+        assert (t.success, t.collision, t.n_steps) == (ref.success, ref.collision, ref.n_steps)

@@ -48,7 +48,7 @@ from visnav.envs.vector import VisNavVectorEnv
 from visnav.eval.records import UNKNOWN_EXPERT_ACTION, EpisodeTrace, TraceRecorder
 from visnav.sim import world as W
 from visnav.sim.geometry import to_frame
-from visnav.sim.suite import SuiteInstance, get_suite, select_instances
+from visnav.sim.suite import SUITE_NAMES, SuiteInstance, get_suite, select_instances
 
 EVAL_SEED = 1_000_000
 """Default first reset seed of every evaluation (the training-time evaluation's ``eval_seed`` default)."""
@@ -451,13 +451,18 @@ def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int 
     """
     instances = get_suite(suite, split)
     count = len(instances) if episodes is None else min(episodes, len(instances))
+    # a scenario's seed is its place in the whole suite split, so a group (SUITE/GROUP) or a prefix of the
+    # suite gives each scenario the episode it gets in the whole suite
+    whole = suite.partition("/")[0]
+    place = {si.id: k for k, si in enumerate(get_suite(whole, split) if whole in SUITE_NAMES else instances)}
     traces: list[EpisodeTrace] = []
     bar = tqdm(total=count, desc=f"evaluate {algo} on {suite}/{split}", unit="ep", disable=not progress)
     for batch in suite_batches(instances, count, env_kwargs):
         for env, agent, expert, indices in _suite_runs(agent_factory, expert_factory, suite, split, batch):
             unit = training_seed(agent) if train_seed is None else int(train_seed)
             labels = TraceLabels(suite, split, algo, unit)
-            done = run_batch(env, agent, [seed + k for k in indices], indices, expert=expert, max_steps=max_steps,
+            seeds = [seed + place[instances[k].id] for k in indices]
+            done = run_batch(env, agent, seeds, indices, expert=expert, max_steps=max_steps,
                              labels=labels, on_done=lambda _: bar.update(1))
             for ep in done:
                 traces.append(ep.trace)

@@ -81,7 +81,7 @@ def plan(job: MainJob, out: str | Path, progress: bool = True) -> list[Stage]:
         path = records_path(out, agent)
 
         def run_it() -> None:
-            S.evaluate_to_jsonl(path, factory, "sim", "test", episodes=job.episodes, algo=agent, seed=0,
+            S.evaluate_to_jsonl(path, factory, "sim", "test", episodes=job.episodes, algo=agent,
                                 env_kwargs=dict(kwargs), progress=progress)
 
         return Stage(f"evaluate/{agent}", run_it, outputs=(path,), inputs={**inputs, "episodes": job.episodes},

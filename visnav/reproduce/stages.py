@@ -202,7 +202,7 @@ def evaluate_suite(factory: AgentFactory, agent: str, seed: int, suite: str, out
     for group in suite_groups(suite):
         path = records_path(Path(out), suite, group.name, agent, seed)
         traces += evaluate_to_jsonl(path, factory, f"{suite}/{group.name}", split=split, episodes=episodes_per_group,
-                                    algo=agent, train_seed=seed, seed=0,
+                                    algo=agent, train_seed=seed,
                                     expert_factory=planner_factory if expert else None,
                                     env_kwargs=dict(env_kwargs or {}), max_steps=max_steps, progress=progress)
     return traces
@@ -236,7 +236,7 @@ def learning_curve(run: str | Path, out: str | Path, episodes_per_group: int, sp
         for group in suite_groups("sim"):
             path = Path(out) / f"step_{step:09d}" / f"{group.name}.jsonl"
             traces += evaluate_to_jsonl(path, factory, f"sim/{group.name}", split=split, episodes=episodes_per_group,
-                                        algo="curve", seed=0, expert_factory=planner_factory,
+                                        algo="curve", expert_factory=planner_factory,
                                         env_kwargs=kwargs if not path.exists() else None, max_steps=max_steps)
         rows.append(curve_row(step, traces))
     return rows
