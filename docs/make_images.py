@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 
 import visnav  # noqa: F401
-from visnav.demo import lane_keeper_action
+from visnav.eval.scripted import lane_keeper_action
 
 OUT = Path(__file__).parent / "images"
 LAYOUTS = {

@@ -8,7 +8,7 @@ Every decision it inspects the raw observation the agent gets:
   pixel (the floor's depth is known from the camera geometry), i.e. obstacle points above the
   ground, inside the robot's corridor ahead; their nearest forward distance and its rate of
   change (time to contact). When the observation carries the optical-flow features of
-  :mod:`visnav.perception.flow`, their inverse time-to-contact of the central regions
+  :mod:`visnav.envs.optical_flow`, their inverse time-to-contact of the central regions
   corroborates it.
 
 Reactions: an imminent collision brakes for a hold time; a near obstacle ("caution") slows the
@@ -242,7 +242,7 @@ def _robust_min(values: np.ndarray, min_count: int) -> float:
 
 def flow_inverse_ttc(flow: np.ndarray | None, grid_rows: int = 3, grid_cols: int = 3) -> float:
     """Largest inverse time-to-contact (1/s) of the central column's middle and lower regions
-    of :class:`~visnav.perception.flow.FlowFeatureExtractor` features (0 without features)."""
+    of :class:`~visnav.envs.optical_flow.FlowFeatureExtractor` features (0 without features)."""
     if flow is None:
         return 0.0
     feats = np.asarray(flow, dtype=np.float32).reshape(-1)

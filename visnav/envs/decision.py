@@ -12,7 +12,7 @@
 Why a rule beyond arg-max: where the planner's first-action costs nearly tie (straight against a slight
 turn, a few hundredths of a cost unit apart), the imitating policy splits its probability between
 them, and the arg-max then drives straight every time while the planner drifts aside for a dozen
-decisions in a row; the weighted mean keeps part of that drift (docs/training.md).
+decisions in a row; the weighted mean keeps part of that drift (docs/research-log.md).
 """
 
 from __future__ import annotations

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from visnav.util import atomic_write_text
+
 Rows = Sequence[Mapping[str, Any]] | pd.DataFrame
 Digits = int | Mapping[str, int]
 
@@ -145,8 +147,9 @@ def write_table(
     markdown = to_markdown(rows, columns, digits)
     if title:
         markdown = f"### {title}\n\n{markdown}"
-    markdown_path.write_text(markdown, encoding="utf-8")
-    csv_path.write_text(to_csv(rows, columns, digits), encoding="utf-8")
+    # atomic: the pipeline treats an existing table as a finished stage output
+    atomic_write_text(markdown_path, markdown)
+    atomic_write_text(csv_path, to_csv(rows, columns, digits))
     return markdown_path, csv_path
 
 
