@@ -190,7 +190,7 @@ def test_success_rate_per_layout(env_id, kwargs, seeds):
 
 @pytest.mark.slow
 def test_nsr_on_the_sim_test_split():
-    """Issue 5's bar: ≥ 95 % NSR on all 200 out-of-distribution test instances of ``sim``, no
+    """The planner's bar: ≥ 95 % NSR on all 200 out-of-distribution test instances of ``sim``, no
     collision (≈ 2 min on 2 cores)."""
     traces = evaluate(lambda env: PlannerAgent(env), "sim", "test", algo="planner",
                       env_kwargs={"width": 32, "height": 32}, progress=False)
