@@ -8,8 +8,8 @@ import pytest
 
 from tests.algos.conftest import FAST_ENV, metric
 from visnav.algos.envs import make_vector_env
-from visnav.eval.runner import Evaluator
 from visnav.algos.torch_base import decide, make_policy
+from visnav.eval.runner import Evaluator
 from visnav.train import seed_everything, train
 
 pytestmark = pytest.mark.slow

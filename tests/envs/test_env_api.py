@@ -140,8 +140,10 @@ def test_vector_env_renders_instance_0_as_the_single_env_does():
 
 
 def test_unknown_kwarg_is_rejected_by_name():
-    with pytest.raises(ConfigError, match="widht"):
+    with pytest.raises(ConfigError, match=r"'widht' \(did you mean 'width'\?\)"):
         gym.make("VisNav-Straight-v0", widht=64)
+    with pytest.raises(ConfigError, match=r"'observation_kyes' \(did you mean 'observation_keys'\?\)"):
+        gym.make("VisNav-Straight-v0", observation_kyes=["rgb"])
     with pytest.raises(ConfigError, match="reward.goal_bonus"):
         gym.make("VisNav-Straight-v0", reward={"goal_bonus": 1.0})
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from visnav.agents import nearest_discrete_action
-from visnav.planner import PlannerAgent
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import LEFT_15, RIGHT_15, read_jsonl, write_jsonl
 from visnav.eval.runner import evaluate, training_seed
 from visnav.eval.scripted import lane_keeper_action
+from visnav.planner import PlannerAgent
 from visnav.sim.suite import get_suite
 
 

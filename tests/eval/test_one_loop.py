@@ -112,8 +112,7 @@ def test_generic_gymnasium_envs_give_returns_and_lengths_without_success():
 
 
 def test_the_batched_planner_drives_like_the_per_environment_planner():
-    from visnav.eval.planner_agent import BatchPlannerAgent
-    from visnav.planner import PlannerAgent
+    from visnav.planner import BatchPlannerAgent, PlannerAgent
 
     kwargs = dict(episodes=2, env_kwargs=SMALL, progress=False, max_steps=40)
     batched = evaluate(BatchPlannerAgent, "sim", "test", **kwargs)

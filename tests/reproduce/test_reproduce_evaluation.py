@@ -13,7 +13,7 @@ from tests.eval.conftest import HANDMADE_ENV, handmade_checkpoint
 from visnav.agents import PolicyAgent, nearest_discrete_action
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import read_jsonl
-from visnav.planner import PlannerAgent
+from visnav.planner import BatchPlannerAgent
 from visnav.reproduce import stages as S
 from visnav.reproduce.gif import record_episode
 
@@ -67,7 +67,8 @@ def test_evaluate_to_jsonl_continuous_capped_and_resumed(tmp_path):
 
 def test_planner_factory_reports_planning_time(tmp_path):
     env_kwargs = {"width": 32, "height": 32}
-    assert isinstance(S.planner_factory(gym.make(HANDMADE_ENV, **env_kwargs)), PlannerAgent)
+    assert isinstance(S.planner_factory(gym.make_vec(HANDMADE_ENV, num_envs=2, vectorization_mode="vector_entry_point",
+                                                    **env_kwargs)), BatchPlannerAgent)
     traces = S.evaluate_suite(S.planner_factory, "planner", 0, "sim", tmp_path, 1, env_kwargs=env_kwargs, max_steps=10)
     assert len(traces) == 3 and all(t.seed == 0 for t in traces)
     assert all(np.all(np.isfinite(t.planning_latency_s)) for t in traces)

@@ -5,6 +5,10 @@ A module's parser sets ``func`` (called with the parsed args). User errors are r
 :class:`~visnav.algos.checkpoint.CheckpointError`) and printed as one line by :mod:`visnav.cli`; a
 file named on the command line that cannot be read is a ``CLIError`` naming it. Anything else is a
 bug and shows its traceback.
+
+Imports: every ``visnav`` call builds the parsers of all verbs, so a verb module imports what its
+command runs (torch, numba-compiled simulator, pandas: seconds) inside its run function, not at the
+top; ``visnav --help`` and a bad argument answer at once.
 """
 
 from __future__ import annotations

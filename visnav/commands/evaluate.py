@@ -60,13 +60,13 @@ def _run(args: argparse.Namespace) -> None:
 def _planner_factory(args: argparse.Namespace):
     """The agent factory of ``--planner`` / ``--expert``: the planner with the ``--planner-set`` settings."""
     from visnav.config import from_dict
-    from visnav.planner import LocalPlannerConfig, PlannerAgent, PlannerConfig
+    from visnav.planner import BatchPlannerAgent, LocalPlannerConfig, PlannerConfig
 
     if args.planner_set and not (args.planner or args.expert):
         raise CLIError("--planner-set: needs --planner or --expert")
     local = from_dict(LocalPlannerConfig, parse_assignments(args.planner_set or [], "--planner-set"),
                       prefix="--planner-set")
-    return partial(PlannerAgent, config=PlannerConfig(local=local))
+    return partial(BatchPlannerAgent, config=PlannerConfig(local=local))
 
 
 def _decision(args: argparse.Namespace):

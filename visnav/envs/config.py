@@ -6,7 +6,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from visnav.config import ConfigError, from_dict
+from visnav.config import ConfigError, from_dict, unknown_key_message
 from visnav.envs.action import ActionConfig
 from visnav.envs.reward import RewardConfig
 from visnav.sim.camera import CameraConfig
@@ -109,6 +109,9 @@ _SCENARIO_KWARGS = {f.name for f in dataclasses.fields(ScenarioOverrides)}
 _ALIASES = {"action_mode": ("action", "mode"), "hfov": ("camera", "hfov_deg")}
 
 
+_FIELDS = {f.name for f in dataclasses.fields(EnvConfig) if f.init}
+
+
 def env_config_from_kwargs(layout: str, kwargs: dict[str, Any]) -> EnvConfig:
     """Build an :class:`EnvConfig` from ``gymnasium.make`` kwargs.
 
@@ -135,8 +138,10 @@ def env_config_from_kwargs(layout: str, kwargs: dict[str, Any]) -> EnvConfig:
             data[key] = value
         elif key == "observation_keys":
             data[key] = tuple(value)
-        else:
+        elif key in _FIELDS:
             data[key] = value
+        else:  # a flat typo ("widht") would otherwise be reported as an unknown EnvConfig field without a hint
+            raise ConfigError(unknown_key_message(key, [*_FIELDS, *_ALIASES, *_CAMERA_KWARGS, *_SCENARIO_KWARGS]))
     for section, values in nested.items():
         if values:
             base = data.get(section, {})

@@ -436,7 +436,7 @@ def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int 
         seed: scenario ``k`` of the selection resets with ``seed + k`` (the same noise for every agent and
             every batch), stored in ``trace.extra["env_seed"]``.
         algo: label stored in the records.
-        expert_factory: optional expert labeller (e.g. :class:`visnav.eval.planner_agent.BatchPlannerAgent`).
+        expert_factory: optional expert labeller (e.g. :class:`visnav.planner.BatchPlannerAgent`).
         env_kwargs: extra env options for every episode (e.g. ``width``/``height``).
         progress: show a progress bar.
         on_episode: called with each trace, in suite order, once its batch is done (e.g. to append it to a

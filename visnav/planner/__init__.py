@@ -5,12 +5,13 @@ discrete action by a dynamic-window search over forward-simulated action sequenc
 nothing; ``visnav evaluate --planner`` runs it as an agent.
 """
 
-from visnav.planner.agent import PlannerAgent
+from visnav.planner.agent import BatchPlannerAgent, PlannerAgent
 from visnav.planner.batch import BatchPlanner
 from visnav.planner.config import LocalPlannerConfig, MapConfig, PlannerConfig
 from visnav.planner.search import ClassicalPlanner, planning_time_stats
 
 __all__ = [
+    "BatchPlannerAgent",
     "BatchPlanner",
     "ClassicalPlanner",
     "LocalPlannerConfig",

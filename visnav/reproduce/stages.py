@@ -43,7 +43,7 @@ from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import EpisodeTrace, read_jsonl
 from visnav.eval.runner import AgentFactory, evaluate
 from visnav.eval.tables import write_table
-from visnav.planner import PlannerAgent
+from visnav.planner import BatchPlannerAgent
 from visnav.pretrained import resolve
 from visnav.reproduce import figures as F
 from visnav.reproduce import tables as T
@@ -116,8 +116,9 @@ class _LazyKwargs(Mapping):
 
 
 def planner_factory(env: Any) -> Any:
-    """The classical planner as an agent of ``env`` (it reports each decision's compute time, ``planning_time_s``)."""
-    return PlannerAgent(env)
+    """The classical planner as a batched agent of the vector env ``env`` (it reports each decision's compute time,
+    ``planning_times_s``)."""
+    return BatchPlannerAgent(env)
 
 
 # --------------------------------------------------------------------------- evaluation
