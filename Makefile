@@ -20,7 +20,7 @@ test: $(STAMP)
 
 # ruff, then the import-layer contracts of pyproject.toml ([tool.importlinter])
 lint: $(STAMP)
-	$(VENV)/bin/ruff check visnav tests
+	$(VENV)/bin/ruff check visnav tests benchmarks
 	$(VENV)/bin/lint-imports --no-logo --no-cache
 
 bench: $(STAMP)
