@@ -46,11 +46,6 @@ def test_buffer_overwrites_the_oldest_states_and_keeps_targets_aligned():
     np.testing.assert_array_equal(obs["rgb"][:, 0, 0, 0].numpy().astype(int), labels)
 
 
-def test_buffer_rejects_zero_capacity():
-    with pytest.raises(ConfigError, match="imitation_buffer"):
-        LabelledBuffer(0, _batch([0]), n_actions=6)
-
-
 def test_soft_targets_rank_actions_by_cost():
     costs = np.array([[0.0, 0.05, 1.0, 1000.0, 0.0, 3.0], [5.0, 5.0, 5.0, 5.0, 5.0, 5.0]])
     t = soft_targets(costs, 0.1)
@@ -165,7 +160,8 @@ def test_no_anchor_and_no_replay_when_turned_off(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize(("key", "value"), [("imitation_temperature", 0.0), ("imitation_rgb_dropout", 1.5),
                                             ("imitation_augment", -0.1), ("imitation_steps", -1),
-                                            ("imitation_anchor_coef", -1.0), ("imitation_batch_size", 0)])
+                                            ("imitation_anchor_coef", -1.0), ("imitation_batch_size", 0),
+                                            ("imitation_buffer", 0), ("imitation_updates", -1)])
 def test_warm_start_options_are_checked(key, value):
     with pytest.raises(ConfigError, match=key):
         ImitationConfig(**{key: value}).check_imitation()

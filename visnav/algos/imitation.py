@@ -129,8 +129,6 @@ class LabelledBuffer:
     """
 
     def __init__(self, capacity: int, example: dict[str, np.ndarray], n_actions: int) -> None:
-        if capacity < 1:
-            raise ConfigError("imitation_buffer: must be at least 1")
         self.capacity = capacity
         self.obs = {k: np.empty((capacity, *v.shape[1:]), dtype=v.dtype) for k, v in example.items()}
         self.targets = np.empty((capacity, n_actions), dtype=np.float32)
@@ -165,15 +163,10 @@ class PhotometricJitter:
         strength: ``s`` of the log-uniform factors (see :attr:`ImitationConfig.imitation_augment`); 0 = none.
         dropout: probability that a sample's colour image is replaced by flat grey (its mean).
 
-    Raises:
-        ConfigError: a negative strength or a dropout outside [0, 1].
+    The settings are checked with the rest of the warm start's (:meth:`ImitationConfig.check_imitation`).
     """
 
     def __init__(self, strength: float, dropout: float = 0.0) -> None:
-        if strength < 0:
-            raise ConfigError("imitation_augment: must not be negative")
-        if not 0.0 <= dropout <= 1.0:
-            raise ConfigError("imitation_rgb_dropout: must be in [0, 1]")
         self.strength = strength
         self.dropout = dropout
 

@@ -38,6 +38,8 @@ from visnav.algos.torch_base import adam, decide, linear, make_policy, obs_tenso
 from visnav.config import ConfigError
 from visnav.envs.decision import DecisionRule
 
+ADAM_EPS = 1e-5  # the paper gives none; the usual actor-critic choice (PyTorch defaults to 1e-8)
+
 
 @dataclass
 class Config(ImitationConfig, CommonConfig):
@@ -112,9 +114,6 @@ def advantages(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor,
         adv[t] = running
         next_value = values[t]
     return adv
-
-
-ADAM_EPS = 1e-5
 
 
 def train(cfg: Config, run: Run) -> dict[str, Any]:
