@@ -149,3 +149,15 @@ def test_a_group_gives_each_scenario_the_seed_and_episode_it_has_in_the_whole_su
         ref = whole[t.scenario_id]
         assert t.extra["env_seed"] == ref.extra["env_seed"] == EVAL_SEED + ids.index(t.scenario_id)
         assert (t.success, t.collision, t.n_steps) == (ref.success, ref.collision, ref.n_steps)
+
+
+def test_training_time_evaluation_of_a_group_uses_the_groups_seeds_in_the_whole_suite():
+    evaluator = Evaluator("VisNav-Suite-v0", {"suite": "sim/curve", "split": "test", **SMALL}, 2, max_steps=5)
+    try:
+        seeds = [e.env_seed for e in evaluator.run(BatchedLaneKeeper())]
+    finally:
+        evaluator.close()
+    group = evaluate(lambda env: BatchedLaneKeeper(), "sim/curve", "test", episodes=2, env_kwargs=SMALL,
+                     progress=False, max_steps=5)
+    ids = [si.id for si in get_suite("sim", "test")]
+    assert seeds == [t.extra["env_seed"] for t in group] == [EVAL_SEED + ids.index(t.scenario_id) for t in group]

@@ -48,7 +48,7 @@ from visnav.envs.vector import VisNavVectorEnv
 from visnav.eval.records import UNKNOWN_EXPERT_ACTION, EpisodeTrace, TraceRecorder
 from visnav.sim import world as W
 from visnav.sim.geometry import to_frame
-from visnav.sim.suite import SUITE_NAMES, SuiteInstance, get_suite, select_instances
+from visnav.sim.suite import SUITE_ALIASES, SUITE_NAMES, SuiteInstance, get_suite, select_instances
 
 EVAL_SEED = 1_000_000
 """Default first reset seed of every evaluation (the training-time evaluation's ``eval_seed`` default)."""
@@ -388,6 +388,21 @@ def suite_batches(instances: Sequence[SuiteInstance], count: int, env_kwargs: Ma
     return batches
 
 
+def scenario_seeds(selection: str, split: str, indices: Sequence[int], seed: int) -> list[int]:
+    """The reset seeds of scenarios ``indices`` of a suite selection (``SUITE``, ``SUITE/GROUP`` or an id).
+
+    A scenario of a group gets ``seed`` plus its place in the whole suite split, so evaluating the group
+    and evaluating the whole suite run it as the same episode; otherwise scenario ``k`` gets ``seed + k``
+    (for a whole suite that is the same rule).
+    """
+    head = selection.partition("/")[0]
+    if head == selection or not (head in SUITE_NAMES or head in SUITE_ALIASES):
+        return [seed + k for k in indices]
+    chosen = select_instances(selection, split)
+    place = {si.id: k for k, si in enumerate(select_instances(head, split))}
+    return [seed + place[chosen[k % len(chosen)].id] for k in indices]
+
+
 def suite_vector_env(selection: str, split: str, num_envs: int, env_kwargs: Mapping[str, Any] | None = None,
                      render_mode: str | None = None) -> VisNavVectorEnv:
     """A native vector env of ``num_envs`` instances over a suite selection (``SUITE``, ``SUITE/GROUP`` or an id).
@@ -433,8 +448,8 @@ def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int 
         suite: ``sim``, ``extreme``, ``robustness`` or ``urban`` (or ``NAME/GROUP``).
         split: ``train`` or ``test``.
         episodes: limit on the number of instances (in suite order).
-        seed: scenario ``k`` of the selection resets with ``seed + k`` (the same noise for every agent and
-            every batch), stored in ``trace.extra["env_seed"]``.
+        seed: the first reset seed; a scenario's own is :func:`scenario_seeds`' (the same noise for every agent
+            and every batch), stored in ``trace.extra["env_seed"]``.
         algo: label stored in the records.
         expert_factory: optional expert labeller (e.g. :class:`visnav.planner.BatchPlannerAgent`).
         env_kwargs: extra env options for every episode (e.g. ``width``/``height``).
@@ -451,17 +466,13 @@ def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int 
     """
     instances = get_suite(suite, split)
     count = len(instances) if episodes is None else min(episodes, len(instances))
-    # a scenario's seed is its place in the whole suite split, so a group (SUITE/GROUP) or a prefix of the
-    # suite gives each scenario the episode it gets in the whole suite
-    whole = suite.partition("/")[0]
-    place = {si.id: k for k, si in enumerate(get_suite(whole, split) if whole in SUITE_NAMES else instances)}
     traces: list[EpisodeTrace] = []
     bar = tqdm(total=count, desc=f"evaluate {algo} on {suite}/{split}", unit="ep", disable=not progress)
     for batch in suite_batches(instances, count, env_kwargs):
         for env, agent, expert, indices in _suite_runs(agent_factory, expert_factory, suite, split, batch):
             unit = training_seed(agent) if train_seed is None else int(train_seed)
             labels = TraceLabels(suite, split, algo, unit)
-            seeds = [seed + place[instances[k].id] for k in indices]
+            seeds = scenario_seeds(suite, split, indices, seed)
             done = run_batch(env, agent, seeds, indices, expert=expert, max_steps=max_steps,
                              labels=labels, on_done=lambda _: bar.update(1))
             for ep in done:
@@ -478,11 +489,12 @@ def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int 
 class Evaluator:
     """Greedy evaluation of an action function on ``episodes`` held-out scenarios, envs kept between calls.
 
-    Scenario ``k`` is reset with ``seed + k``. On the suite env it is the ``k``-th scenario of
-    ``env_kwargs["suite"]`` / ``["split"]`` (wrapping around the selection), with its group's env options,
-    exactly as :func:`evaluate` runs it; on another visnav env instance ``k`` draws its scenario from its
-    seed; both run on the native vector env and record traces. Other Gymnasium envs run on
-    :func:`~visnav.algos.envs.make_vector_env` (``vectorization``) and give returns and lengths only.
+    Scenario ``k`` is reset with ``seed + k`` (a suite group's scenarios as :func:`scenario_seeds` says). On
+    the suite env it is the ``k``-th scenario of ``env_kwargs["suite"]`` / ``["split"]`` (wrapping around the
+    selection), with its group's env options, exactly as :func:`evaluate` runs it; on another visnav env
+    instance ``k`` draws its scenario from its seed; both run on the native vector env and record traces.
+    Other Gymnasium envs run on :func:`~visnav.algos.envs.make_vector_env` (``vectorization``) and give
+    returns and lengths only.
 
     Args:
         env_id: env to evaluate on.
@@ -498,16 +510,19 @@ class Evaluator:
         self.env_id = resolve_env_id(env_id)
         self.env_kwargs, self.episodes, self.seed, self.max_steps = dict(env_kwargs), episodes, seed, max_steps
         self.vectorization = vectorization
-        self._envs: list[tuple[VectorEnv, list[int] | None]] = []
+        self._envs: list[tuple[VectorEnv, list[int] | None, list[int]]] = []
 
-    def _build(self) -> list[tuple[VectorEnv, list[int] | None]]:
+    def _build(self) -> list[tuple[VectorEnv, list[int] | None, list[int]]]:
+        """``(env, scenario indices or None, reset seeds)`` per batch."""
         kwargs = dict(self.env_kwargs)
         if self.env_id == SUITE_ENV:
             selection, split = kwargs.pop("suite", "train_test"), kwargs.pop("split", "train")
             batches = suite_batches(select_instances(selection, split), self.episodes, kwargs)
-            return [(suite_vector_env(selection, split, len(b.indices), b.env_kwargs), b.indices) for b in batches]
+            return [(suite_vector_env(selection, split, len(b.indices), b.env_kwargs), b.indices,
+                     scenario_seeds(selection, split, b.indices, self.seed)) for b in batches]
         mode = "native" if is_visnav(self.env_id) else self.vectorization  # native: the records need the sim
-        return [(make_vector_env(self.env_id, self.episodes, kwargs, mode), None)]
+        return [(make_vector_env(self.env_id, self.episodes, kwargs, mode), None,
+                 [self.seed + k for k in range(self.episodes)])]
 
     def run(self, agent: Any, record: bool = False) -> list[Episode]:
         """Every scenario's episode under ``agent`` (either kind, see the module docstring), in scenario order;
@@ -515,8 +530,7 @@ class Evaluator:
         if not self._envs:
             self._envs = self._build()
         out: list[Episode] = []
-        for env, indices in self._envs:
-            seeds = [self.seed + k for k in (indices if indices is not None else range(env.num_envs))]
+        for env, indices, seeds in self._envs:
             out += run_batch(env, agent, seeds, indices, max_steps=self.max_steps, record=record)
         return out
 
@@ -531,7 +545,7 @@ class Evaluator:
 
     def close(self) -> None:
         """Closes the envs."""
-        for env, _ in self._envs:
+        for env, _, _ in self._envs:
             env.close()
         self._envs = []
 
