@@ -54,12 +54,10 @@ class PolicyAgent:
         """The policy has no memory between steps."""
 
     def _batch(self, obs: dict[str, np.ndarray]):
-
         return obs_tensor({k: np.asarray(v)[None] for k, v in obs.items()})
 
     def logits(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The actor's action logits (n_actions,) for one raw observation (what the decision rule reads)."""
-
         with torch.no_grad():
             return self.policy(self._batch(obs))[0][0].numpy()
 
@@ -68,7 +66,6 @@ class PolicyAgent:
 
         ``deterministic=False`` samples a discrete action from the softmax (arg-max rule only).
         """
-
         if not deterministic and self.continuous:
             raise ValueError("the interpolation decision rule is deterministic; sample with decision 'argmax'")
         with torch.no_grad():
@@ -86,7 +83,6 @@ class PolicyAgent:
         decision rule; ``active`` (the instances an evaluation still records) does not change them.
         :meth:`value_batch` of the same observation object reuses the pass.
         """
-
         del active
         with torch.no_grad():
             logits, value = self.policy(obs_tensor(obs))
@@ -95,8 +91,6 @@ class PolicyAgent:
 
     def value_batch(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """:meth:`value` for a batch (N,), reusing :meth:`act_batch`'s forward pass of the same observation."""
-
-
         if self.meta.get("algo") == "reinforce":
             return np.full(len(next(iter(obs.values()))), np.nan)
         if self._last_batch is not None and self._last_batch[0] is obs:
@@ -120,7 +114,6 @@ class PolicyAgent:
         returns, so its value head keeps its initial weights and means nothing; it reports NaN.
         After ``act(obs)`` the value of that same observation object costs no second forward pass.
         """
-
         if self.meta.get("algo") == "reinforce":
             return float("nan")
         if self._last is not None and self._last[0] is obs:
@@ -192,7 +185,6 @@ class SB3Agent:
 
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int | np.ndarray:
         """The policy's action for one raw observation (``int``, or a float32 array if continuous)."""
-
         with torch.no_grad():
             action, _ = self.policy.predict(obs, deterministic=deterministic)
         if self.continuous:
