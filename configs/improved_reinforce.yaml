@@ -1,4 +1,4 @@
-# visnav train --algo improved-reinforce: improved REINFORCE (the paper's method, Hu 2026 §3.1), paper hyperparameters as defaults; the planner-labelled warm start (imitation_*) is off unless imitation_steps > 0, the staged fine-tune (finetune_*) unless finetune_from is set.
+# visnav train --algo improved-reinforce: improved REINFORCE (the paper's method, Hu 2026 §3.1), paper hyperparameters as defaults; the planner-labelled warm start (imitation_*) is off unless imitation_steps > 0.
 # Every key is optional; an unknown key is an error. Generated from the config dataclass defaults.
 
 # Gymnasium ID (``VisNav-*-v0``, ``CartPole-v1``, ...) or ``module:EnvId`` (the module is imported first).
@@ -61,19 +61,6 @@ imitation_rgb_dropout: 0.15
 # After the warm start, weight of the cross-entropy on one replayed minibatch added to every policy-gradient
 # update (keeps the fine-tuned actor near what it imitated); 0 = the paper's update alone.
 imitation_anchor_coef: 1.0
-# A checkpoint file or run folder of ``improved-reinforce`` whose policy weights start this run and serve as the
-# frozen anchor; "" = off (the policy starts from its initialisation).
-finetune_from: ''
-# Env steps at the start in which only the critic head learns (actor and shared encoder frozen).
-finetune_critic_steps: 0
-# Env steps after the critic-only phase over which the actor's and encoder's learning rate ramps from 0 to
-# ``learning_rate`` (0 = at once).
-finetune_ramp_steps: 0
-# Weight of the reverse KL divergence of the policy from the frozen warm start on the rollout states; 0 = no
-# anchor.
-finetune_kl_coef: 0.0
-# Env steps after which the KL anchor's weight has halved.
-finetune_kl_halflife: 300000
 # Adam learning rate for actor and critic (paper: 5e-5).
 learning_rate: 5.0e-05
 # Decay the learning rate linearly to 0 over ``total_steps`` (not in the paper; steadies short runs).

@@ -19,9 +19,7 @@ the network exactly once (plus one no-grad pass per update for the bootstrap val
 Composed in (not in the paper, off by default): the planner-labelled warm start of
 :mod:`visnav.algos.imitation`. While it is active the actor's term is its imitation loss instead
 of the policy gradient (the critic learns its TD targets as usual); afterwards it may add an
-imitation anchor to each update. And the staged fine-tune of :mod:`visnav.algos.finetune`: start from
-a warm-start checkpoint, learn the critic alone first, ramp the actor's learning rate, anchor the
-policy to the frozen warm start by a decaying reverse KL.
+imitation anchor to each update.
 """
 
 from __future__ import annotations
@@ -34,7 +32,6 @@ import torch
 
 from visnav.algos.config import CommonConfig
 from visnav.algos.envs import final_observations, finished_episodes, is_visnav, make_vector_env
-from visnav.algos.finetune import FineTune, FinetuneConfig, actor_parameters, critic_parameters
 from visnav.algos.imitation import ImitationConfig, WarmStart
 from visnav.algos.run import Run
 from visnav.algos.torch_base import adam, decide, linear, make_policy, obs_tensor, pack, unpack
@@ -45,10 +42,9 @@ ADAM_EPS = 1e-5  # the paper gives none; the usual actor-critic choice (PyTorch 
 
 
 @dataclass
-class Config(FinetuneConfig, ImitationConfig, CommonConfig):
+class Config(ImitationConfig, CommonConfig):
     """``improved-reinforce`` options (paper values where the paper gives them) and the warm start's
-    (:class:`~visnav.algos.imitation.ImitationConfig`) and the fine-tune's
-    (:class:`~visnav.algos.finetune.FinetuneConfig`)."""
+    (:class:`~visnav.algos.imitation.ImitationConfig`)."""
 
     learning_rate: float = 5e-5
     """Adam learning rate for actor and critic (paper: 5e-5)."""
@@ -99,7 +95,6 @@ class Config(FinetuneConfig, ImitationConfig, CommonConfig):
         except ValueError as exc:
             raise ConfigError(f"decision_rule/interpolation_smoothing: {exc}") from exc
         self.check_imitation()
-        self.check_finetune()
 
 
 def advantages(rewards: torch.Tensor, values: torch.Tensor, dones: torch.Tensor, last_value: torch.Tensor,
@@ -132,14 +127,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     # channels-last conv weights: about 1.5x faster forward + backward on CPU (oneDNN); same state dict
     policy = make_policy(envs.single_observation_space, envs.single_action_space, cfg.encoder,
                          value_bounds=cfg.value_bounds, channels_last=True)
-    finetune = FineTune(cfg) if cfg.finetune_from else None
-    if finetune is not None:
-        finetune.load_into(policy)  # a resumed run's own weights replace these below
-        # two groups: the critic head learns at once, the actor and the shared encoder on the fine-tune's ramp
-        optimizer = adam([{"params": critic_parameters(policy)}, {"params": actor_parameters(policy)}],
-                         cfg.learning_rate, ADAM_EPS)
-    else:
-        optimizer = adam(policy.parameters(), cfg.learning_rate, ADAM_EPS)
+    optimizer = adam(policy, cfg.learning_rate, ADAM_EPS)
     rng = np.random.default_rng(cfg.seed)
     n_actions = int(envs.single_action_space.n)
     step = run.start_step
@@ -156,8 +144,6 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         lr = cfg.learning_rate * (1.0 - step / cfg.total_steps) if cfg.anneal_lr else cfg.learning_rate
         for group in optimizer.param_groups:
             group["lr"] = lr
-        if finetune is not None:
-            optimizer.param_groups[1]["lr"] = lr * finetune.actor_lr_scale(step)
         imitating = warm is not None and warm.active(step)
         logps, values, entropies, rewards, dones = [], [], [], [], []
         for _ in range(cfg.n_steps):
@@ -169,8 +155,6 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
                 action = torch.where(explore, torch.from_numpy(rng.integers(0, n_actions, cfg.num_envs)), action)
             if imitating:
                 warm.label(obs, logits)
-            if finetune is not None:
-                finetune.observe(obs_tensor(obs), logits, step)
             obs, reward, terminated, truncated, info = envs.step(action.numpy())
             reward = torch.as_tensor(reward, dtype=torch.float32) * cfg.reward_scale
             cut = np.flatnonzero(truncated & ~terminated)
@@ -204,9 +188,6 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         anchor = warm.anchor_loss(policy, rng) if warm is not None and not imitating else None
         if anchor is not None:
             loss = loss + anchor
-        kl_anchor = finetune.anchor_loss(step) if finetune is not None else None
-        if kl_anchor is not None:
-            loss = loss + kl_anchor
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
@@ -221,7 +202,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         run.logger.progress(step)
         stats = {"losses/policy_loss": policy_loss, "losses/value_loss": value_loss, "losses/entropy": entropy,
                  "losses/grad_norm": grad_norm, "charts/epsilon": epsilon, "charts/learning_rate": lr,
-                 **(warm.stats if warm is not None else {}), **(finetune.stats if finetune is not None else {})}
+                 **(warm.stats if warm is not None else {})}
         if run.log_due(step):
             _log(run, step, stats)
         if run.eval_due(step):

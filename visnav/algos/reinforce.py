@@ -113,7 +113,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     torch.set_num_threads(cfg.torch_threads)
     envs = make_vector_env(cfg.env_id, cfg.num_envs, cfg.env_kwargs, cfg.vectorization)
     policy = make_policy(envs.single_observation_space, envs.single_action_space, cfg.encoder, channels_last=True)
-    optimizer = adam(policy.parameters(), cfg.learning_rate, 1e-8)
+    optimizer = adam(policy, cfg.learning_rate, 1e-8)
     step, iteration, baseline, tests = run.start_step, 0, None, []
     if run.restored is not None:
         meta = unpack(run.restored, policy, optimizer)

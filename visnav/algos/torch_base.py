@@ -56,14 +56,12 @@ def make_policy(observation_space: spaces.Space, action_space: spaces.Space, enc
         raise ConfigError(f"env: unsupported observation space ({exc})") from exc
 
 
-def adam(params: Any, lr: float, eps: float) -> torch.optim.Adam:
-    """Adam over ``params`` (parameters or parameter groups, as ``torch.optim.Adam`` takes them), fused kernel
-    when available."""
-    params = list(params)
+def adam(policy: torch.nn.Module, lr: float, eps: float) -> torch.optim.Adam:
+    """Adam over all parameters (actor, critic and the shared encoder), fused kernel when available."""
     try:
-        return torch.optim.Adam(params, lr=lr, eps=eps, fused=True)
+        return torch.optim.Adam(policy.parameters(), lr=lr, eps=eps, fused=True)
     except (RuntimeError, TypeError):
-        return torch.optim.Adam(params, lr=lr, eps=eps)
+        return torch.optim.Adam(policy.parameters(), lr=lr, eps=eps)
 
 
 def decide(policy: ActorCritic, rule: DecisionRule | None = None) -> ActFn:
