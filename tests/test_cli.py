@@ -63,3 +63,38 @@ def test_internal_bug_shows_its_traceback():
     assert proc.returncode == 1  # Python's own exit code for an uncaught exception, not the user-error 2
     assert "Traceback" in proc.stderr and "ValueError: internal bug" in proc.stderr
     assert "error: internal bug" not in proc.stderr
+
+
+def _one_line_exit_2(argv, capsys) -> str:
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1 and captured.err.startswith("error:"), captured.err
+    return captured.err
+
+
+def test_abbreviated_options_are_refused(tmp_path, capsys):
+    # `--record` once matched `--records` and the folder ended in an IsADirectoryError traceback
+    err = _one_line_exit_2(["evaluate", "--planner", "--suite", "sim", "--episodes", "1", "--record", str(tmp_path)],
+                           capsys)
+    assert "unrecognized arguments: --record" in err
+    parser = build_parser()
+    verbs = parser._subparsers._group_actions[0].choices  # noqa: SLF001 - argparse has no public accessor
+    assert not parser.allow_abbrev and not any(p.allow_abbrev for p in verbs.values())
+    _one_line_exit_2(["scenarios", "list", "--spl", "test"], capsys)  # a sub-subparser too
+
+
+def test_records_naming_a_folder_is_one_line_exit_2(tmp_path, capsys):
+    err = _one_line_exit_2(["evaluate", "--planner", "--suite", "sim", "--episodes", "1", "--records", str(tmp_path)],
+                           capsys)
+    assert f"--records {tmp_path}: cannot write it" in err
+
+
+def test_closed_pipe_ends_quietly():
+    # `visnav scenarios list | head -1`: the reader leaves after one line while ~1,000 rows are still to come
+    proc = subprocess.Popen([sys.executable, "-m", "visnav.cli", "scenarios", "list"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    assert proc.stdout.readline().startswith(b"| id |")
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141
+    assert err == "", err

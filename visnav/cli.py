@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -32,6 +33,11 @@ VERBS = (
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs) -> None:
+        # no abbreviations: a mistyped option (`--record DIR`) must not be taken for a longer one (`--records`)
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage otherwise)
         raise CLIError(f"{self.prog}: {message}")
 
@@ -55,7 +61,10 @@ def is_user_error(exc: BaseException) -> bool:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Runs ``visnav ARGV``; returns the exit code (0, 2 for an expected error, 130 when interrupted).
+    """Runs ``visnav ARGV``; returns the exit code (0, 2 for an expected error, 130 when interrupted, 141 when
+    the reader of its output went away, as in ``visnav scenarios list | head``).
+
+    Options must be spelled out in full (no argparse abbreviations).
 
     Raises:
         Exception: any exception that :func:`is_user_error` does not accept, with its traceback.
@@ -63,6 +72,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         args.func(args)
+        sys.stdout.flush()  # here, not at exit: a closed pipe must end in the handler below
+    except BrokenPipeError:
+        # the reader stopped reading (`| head`): stop quietly, like other command-line tools; stdout goes to
+        # /dev/null so that Python's flush at exit does not report the same closed pipe again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, the status of a tool that the signal ended
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

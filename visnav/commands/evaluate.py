@@ -38,8 +38,11 @@ def _run(args: argparse.Namespace) -> None:
     expert = planner if args.expert else None
     records = Path(args.records) if args.records else None
     if records is not None:
-        records.parent.mkdir(parents=True, exist_ok=True)
-        records.write_text("")
+        try:
+            records.parent.mkdir(parents=True, exist_ok=True)
+            records.write_text("")
+        except OSError as exc:  # a folder, a read-only place: the user's file name, not a bug
+            raise CLIError(f"--records {records}: cannot write it ({exc.strerror or exc})") from exc
     seed = EVAL_SEED if args.seed is None else args.seed
     traces = evaluate(factory, args.suite, args.split, episodes=args.episodes, seed=seed, algo=algo,
                       expert_factory=expert, env_kwargs=env_kwargs, progress=not args.json,
