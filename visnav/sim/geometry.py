@@ -185,13 +185,22 @@ def resample_polyline(points: np.ndarray, ds: float) -> np.ndarray:
     s = np.arange(n) * ds
     if total - s[-1] > 1e-6:
         s = np.append(s, total)
+    out = np.empty((len(s), 4))
     x = np.interp(s, cum, pts[:, 0])
     y = np.interp(s, cum, pts[:, 1])
-    heading = np.empty_like(s)
-    dx = np.gradient(x)
-    dy = np.gradient(y)
-    heading[:] = np.arctan2(dy, dx)
-    return np.stack([x, y, heading, s], axis=1)
+    out[:, 0] = x
+    out[:, 1] = y
+    out[:, 3] = s
+    # heading of the central differences (one-sided at the ends), the values of np.gradient
+    # without its generic-axis overhead (scenario generation resamples every road several times)
+    dx = np.empty_like(x)
+    dy = np.empty_like(y)
+    dx[1:-1] = (x[2:] - x[:-2]) / 2.0
+    dy[1:-1] = (y[2:] - y[:-2]) / 2.0
+    dx[0], dy[0] = x[1] - x[0], y[1] - y[0]
+    dx[-1], dy[-1] = x[-1] - x[-2], y[-1] - y[-2]
+    np.arctan2(dy, dx, out=out[:, 2])
+    return out
 
 
 def offset_polyline(path: np.ndarray, offset: float) -> np.ndarray:

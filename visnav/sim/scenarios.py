@@ -8,6 +8,7 @@ random parts under a derived seed when it does not.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
@@ -491,9 +492,11 @@ def _rasterise(b: _Builder, path: np.ndarray) -> tuple[np.ndarray, tuple[float, 
             poly(offset_polyline(road, side * (hw - 0.1)), W.MAT_EDGE_LINE, LINE_WIDTH)
         # dashed centre line: 1 m on, 1 m off, drawn in one call
         step = int(round(1.0 / W.PATH_DS))
-        dashes = [_to_px(road[k : k + step + 1 : step // 2], origin, cell, shift)
-                  for k in range(0, len(road) - step, 2 * step)]
-        if dashes:
+        starts = np.arange(0, len(road) - step, 2 * step)
+        if len(starts):
+            # each dash: its start, middle and end point (the road converted to pixels once)
+            road_px = _to_px(road, origin, cell, shift)
+            dashes = list(road_px[starts[:, None] + np.arange(0, step + 1, step // 2)])
             cv2.polylines(img, dashes, False, int(W.MAT_CENTRE_LINE), thick(LINE_WIDTH * 1.2),
                           lineType=cv2.LINE_8, shift=shift)
     if b.intersection is not None:
@@ -547,18 +550,21 @@ def _chequer(img, origin, cell, gx, gy, gh, hw, shift) -> None:
     tx, ty, nx, ny = math.cos(gh), math.sin(gh), -math.sin(gh), math.cos(gh)
     sq = 0.2
     n_lat = int(round(hw / sq))
-    for a in range(-1, 1):
-        for k in range(n_lat):
-            lat = -hw / 2 + k * sq
-            along = a * sq
-            val = W.MAT_GOAL_A if (k + a) % 2 == 0 else W.MAT_GOAL_B
-            quad = np.array([
-                (gx + tx * along + nx * lat, gy + ty * along + ny * lat),
-                (gx + tx * (along + sq) + nx * lat, gy + ty * (along + sq) + ny * lat),
-                (gx + tx * (along + sq) + nx * (lat + sq), gy + ty * (along + sq) + ny * (lat + sq)),
-                (gx + tx * along + nx * (lat + sq), gy + ty * along + ny * (lat + sq)),
-            ])
-            cv2.fillConvexPoly(img, _to_px(quad, origin, cell, shift), int(val), shift=shift)
+    # all squares' corners at once (two rows along the heading, n_lat across), then converted to
+    # pixels in one call; the fills stay one convex polygon each
+    a, k = np.meshgrid(np.arange(-1, 1), np.arange(n_lat), indexing="ij")
+    a, k = a.ravel(), k.ravel()
+    lat = -hw / 2 + k * sq
+    along = a * sq
+    corners = np.stack([
+        np.stack([gx + tx * along + nx * lat, gy + ty * along + ny * lat], axis=1),
+        np.stack([gx + tx * (along + sq) + nx * lat, gy + ty * (along + sq) + ny * lat], axis=1),
+        np.stack([gx + tx * (along + sq) + nx * (lat + sq), gy + ty * (along + sq) + ny * (lat + sq)], axis=1),
+        np.stack([gx + tx * along + nx * (lat + sq), gy + ty * along + ny * (lat + sq)], axis=1),
+    ], axis=1)
+    quads = _to_px(corners.reshape(-1, 2), origin, cell, shift).reshape(len(a), 4, 1, 2)
+    for quad, parity in zip(quads, (k + a) % 2, strict=True):
+        cv2.fillConvexPoly(img, quad, int(W.MAT_GOAL_A if parity == 0 else W.MAT_GOAL_B), shift=shift)
 
 
 DRIVABLE_MATERIALS = (W.MAT_ASPHALT, W.MAT_CENTRE_LINE, W.MAT_EDGE_LINE, W.MAT_GOAL_A, W.MAT_GOAL_B,
@@ -566,9 +572,35 @@ DRIVABLE_MATERIALS = (W.MAT_ASPHALT, W.MAT_CENTRE_LINE, W.MAT_EDGE_LINE, W.MAT_G
 _DRIVABLE_LUT = np.isin(np.arange(256) & W.MAT_MASK, DRIVABLE_MATERIALS).astype(np.uint8)
 
 
+@functools.lru_cache(maxsize=16)
+def _clearance_kernel(clearance: float, cell: float) -> np.ndarray:
+    """Structuring element of the grid offsets within ``clearance`` metres of a pixel.
+
+    Distance is the 5×5 chamfer metric of ``cv2.distanceTransform(DIST_L2, 5)``: the kernel is that
+    transform of one zero pixel, thresholded as :func:`free_space` thresholds distances. Eroding a mask
+    by it clears exactly the pixels whose distance transform is not above ``clearance`` (the chamfer
+    distance to a set is the least distance to its pixels), at a fraction of the cost.
+    """
+    r = int(math.ceil(clearance / cell)) + 2
+    single = np.ones((2 * r + 1, 2 * r + 1), dtype=np.uint8)
+    single[r, r] = 0
+    dist = cv2.distanceTransform(single, cv2.DIST_L2, 5) * cell
+    return (~(dist > clearance)).astype(np.uint8)
+
+
+def _clear_of(mask: np.ndarray, clearance: float, cell: float) -> np.ndarray:
+    """Pixels of ``mask`` (uint8, 0 = blocked) more than ``clearance`` metres from every blocked pixel
+    (beyond the grid counts as open, as in ``cv2.distanceTransform``)."""
+    return cv2.erode(mask, _clearance_kernel(clearance, cell), borderType=cv2.BORDER_CONSTANT, borderValue=1)
+
+
 def free_space(world: W.World, robot_radius: float = 0.25, obstacle_clearance: float = 0.52,
                cell: float = 0.1) -> tuple[np.ndarray, tuple[float, float], float]:
     """Occupancy of robot-centre positions that keep clear of kerbs and static obstacles.
+
+    A position is free when its 5×5 chamfer distance (``cv2.distanceTransform(DIST_L2, 5)``) to
+    the nearest non-drivable cell exceeds ``robot_radius`` and to the nearest static obstacle
+    exceeds ``obstacle_clearance``, both plus half a cell.
 
     Args:
         world: the instance.
@@ -584,7 +616,6 @@ def free_space(world: W.World, robot_radius: float = 0.25, obstacle_clearance: f
     h = max(1, int(round(world.raster.shape[0] * scale)))
     w = max(1, int(round(world.raster.shape[1] * scale)))
     drivable = cv2.LUT(cv2.resize(world.raster, (w, h), interpolation=cv2.INTER_NEAREST), _DRIVABLE_LUT)
-    kerb_dist = cv2.distanceTransform(drivable, cv2.DIST_L2, 5) * cell
     obstacle_mask = np.ones((h, w), dtype=np.uint8)
     shift = 3
     for o, motion in zip(world.obstacles, world.dynamics, strict=True):
@@ -600,9 +631,9 @@ def free_space(world: W.World, robot_radius: float = 0.25, obstacle_clearance: f
             corners = np.array([(o[W.OBS_X] + c * a * hl - s * bb * hw, o[W.OBS_Y] + s * a * hl + c * bb * hw)
                                 for a, bb in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
             cv2.fillConvexPoly(obstacle_mask, _to_px(corners, world.raster_origin, cell, shift), 0, shift=shift)
-    obstacle_dist = cv2.distanceTransform(obstacle_mask, cv2.DIST_L2, 5) * cell
-    free = (kerb_dist > robot_radius + 0.5 * cell) & (obstacle_dist > obstacle_clearance + 0.5 * cell)
-    return free, world.raster_origin, cell
+    kerb_free = _clear_of(drivable, robot_radius + 0.5 * cell, cell)
+    obstacle_free = _clear_of(obstacle_mask, obstacle_clearance + 0.5 * cell, cell)
+    return (kerb_free & obstacle_free).astype(bool), world.raster_origin, cell
 
 
 def is_solvable(world: W.World, robot_radius: float = 0.25) -> bool:
