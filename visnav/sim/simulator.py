@@ -14,6 +14,7 @@ from visnav.sim.robot import RobotConfig
 from visnav.sim.scenarios import CEILING_HEIGHT
 
 DRAW_FAR_FACTOR = 2.0  # obstacles are drawn out to twice the depth range
+CONDITION_CACHE = 64  # weather/lighting pairs whose tables a simulator keeps (suite runs use a few dozen)
 
 
 class BatchSimulator:
@@ -51,6 +52,7 @@ class BatchSimulator:
         self._scratch_depth = np.zeros((1, h, w), dtype=np.uint8)
         self._active = np.zeros(n, dtype=np.int64)
         self._wheel = np.zeros((n, 2))
+        self._condition_tables: dict[tuple[WeatherParameters, LightingParameters], tuple] = {}
         self._setup_camera()
 
     def _setup_camera(self) -> None:
@@ -74,16 +76,29 @@ class BatchSimulator:
             self.distort_idx = np.zeros(0, dtype=np.int64)
 
     def set_conditions(self, i: int, weather: WeatherParameters, lighting: LightingParameters) -> None:
-        """Lighting/weather of instance ``i`` (precomputes its per-pixel fog and headlight tables)."""
-        self.cond[i] = condition_vector(weather, lighting)
-        beta = self.cond[i, K.C_FOG_BETA]
+        """Lighting/weather of instance ``i`` (its condition vector, per-pixel fog and headlight tables,
+        sky rows; computed once per pair of conditions and then copied, since every procedural reset
+        sets them again)."""
+        key = (weather, lighting)
+        tables = self._condition_tables.get(key)
+        if tables is None:
+            tables = self._conditions(weather, lighting)
+            if len(self._condition_tables) >= CONDITION_CACHE:
+                self._condition_tables.pop(next(iter(self._condition_tables)))
+            self._condition_tables[key] = tables
+        self.cond[i], self.floor_fog[i], self.floor_head[i], self.sky[i] = tables
+
+    def _conditions(self, weather: WeatherParameters, lighting: LightingParameters
+                    ) -> tuple[np.ndarray, np.ndarray | float, np.ndarray, np.ndarray]:
+        cond = condition_vector(weather, lighting)
+        beta = cond[K.C_FOG_BETA]
         dist = np.where(np.isfinite(self.floor_dist), self.floor_dist, 1e6)
-        self.floor_fog[i] = np.exp(-beta * dist) if beta > 0 else 1.0
+        floor_fog = np.exp(-beta * dist) if beta > 0 else 1.0
         cosang = 1.0 / self.norm
-        hc = self.cond[i, K.C_HEAD_COS]
+        hc = cond[K.C_HEAD_COS]
         cone = np.clip((cosang - hc) / (1.0 - hc), 0.0, None)
-        self.floor_head[i] = cone / (1.0 + (dist / self.cond[i, K.C_HEAD_RANGE]) ** 2)
-        self.sky[i] = sky_rows(self.camera.height, weather, lighting)
+        floor_head = cone / (1.0 + (dist / cond[K.C_HEAD_RANGE]) ** 2)
+        return cond, floor_fog, floor_head, sky_rows(self.camera.height, weather, lighting)
 
     def load_world(self, i: int, world: W.World) -> None:
         self.worlds.load(i, world)

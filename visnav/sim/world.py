@@ -141,7 +141,16 @@ class WorldBatch:
         self.obs_n[i] = m
         self.obstacles_init[i, :m] = world.obstacles
         self.dynamics_init[i, :m] = world.dynamics
-        self.tracks[i], self.track_n[i] = track_table(world)
+        # clear only the points the slot's previous world used (the rest is still zero): a fresh
+        # (MAX_TRACKS, MAX_PATH, 4) table per load would cost more than the copy itself
+        for k in np.flatnonzero(self.track_n[i]):
+            self.tracks[i, k, : self.track_n[i, k]] = 0.0
+        self.track_n[i] = 0
+        for k, track in enumerate(world.tracks):
+            if len(track) > MAX_PATH:
+                raise ValueError(f"track {k} has {len(track)} points, capacity is {MAX_PATH}")
+            self.tracks[i, k, : len(track)] = track
+            self.track_n[i, k] = len(track)
         self.raster[i, : h * w] = world.raster.ravel()
         self.raster_meta[i] = (world.raster_origin[0], world.raster_origin[1], world.cell, w, h)
         self.goal[i] = world.goal
@@ -154,22 +163,3 @@ class WorldBatch:
         self.obstacles[i] = self.obstacles_init[i]
         self.dynamics[i] = self.dynamics_init[i]
 
-
-def track_table(world: World) -> tuple[np.ndarray, np.ndarray]:
-    """``(tracks, track_n)``: the agents' tracks of ``world`` as fixed-capacity arrays
-    ((MAX_TRACKS, MAX_PATH, 4) polylines and (MAX_TRACKS,) int64 point counts), the layout of
-    :attr:`WorldBatch.tracks`.
-
-    Raises:
-        ValueError: more tracks or points than the capacity.
-    """
-    if len(world.tracks) > MAX_TRACKS:
-        raise ValueError(f"{len(world.tracks)} tracks, capacity is {MAX_TRACKS}")
-    tracks = np.zeros((MAX_TRACKS, MAX_PATH, 4))
-    track_n = np.zeros(MAX_TRACKS, dtype=np.int64)
-    for k, track in enumerate(world.tracks):
-        if len(track) > MAX_PATH:
-            raise ValueError(f"track {k} has {len(track)} points, capacity is {MAX_PATH}")
-        tracks[k, : len(track)] = track
-        track_n[k] = len(track)
-    return tracks, track_n
