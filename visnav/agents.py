@@ -11,11 +11,12 @@ from gymnasium import spaces
 from stable_baselines3 import DDPG, DQN, PPO, SAC
 
 from visnav.algos.checkpoint import CheckpointError, load_checkpoint, module_state
-from visnav.algos.envs import make_vector_env
-from visnav.algos.sb3_base import policy_name
+from visnav.algos.envs import as_dict_obs, make_vector_env
+from visnav.algos.sb3_base import policy_name, sb3_observation_space
 from visnav.algos.torch_base import load_policy, obs_tensor
 from visnav.config import ConfigError
 from visnav.envs.decision import DecisionRule
+from visnav.models.obs_layout import ObservationLayout
 from visnav.models.sb3 import VisnavFeaturesExtractor
 from visnav.pretrained import resolve
 from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION
@@ -23,6 +24,23 @@ from visnav.sim.robot import ACTION_STEER_DEG, BRAKE_ACTION
 # env options a trained policy depends on (its input); the rest may change at evaluation
 POLICY_ENV_KEYS = ("width", "height", "hfov_deg", "k1", "k2", "observation_keys", "action_mode",
                    "camera")
+
+
+def check_input(layout: ObservationLayout, obs: Any, env_kwargs: dict[str, Any], batched: bool = False) -> None:
+    """Raises a ``ValueError`` that says how to make the right env when ``obs`` is not the agent's input.
+
+    Args:
+        layout: the policy's observation layout (keys and shapes it was trained on).
+        obs: one raw observation (or a batch of them with ``batched``).
+        env_kwargs: the agent's ``env_kwargs``, which the fix passes to ``gym.make``.
+        batched: the arrays have a leading instance axis.
+    """
+    problems = layout.problems(as_dict_obs(obs), batched)
+    if problems:
+        kwargs = ", ".join(f"{k}={v!r}" for k, v in env_kwargs.items())
+        raise ValueError(f"observation does not fit the agent ({'; '.join(problems)}): make the env as the agent "
+                         f"was trained, gym.make(ID, **agent.env_kwargs), here gym.make(ID{', ' if kwargs else ''}"
+                         f"{kwargs})")
 
 
 class PolicyAgent:
@@ -38,6 +56,9 @@ class PolicyAgent:
         env_kwargs: the env options the policy was trained with (camera, observation keys).
         meta: the checkpoint's metadata.
         decision: the decision rule; ``None`` = the one in ``meta["config"]`` (arg-max if it names none).
+
+    Every method taking observations raises ``ValueError`` naming the missing keys and wrong shapes, and
+    the ``gym.make(ID, **agent.env_kwargs)`` that gives the right ones, when they are not the policy's input.
     """
 
     def __init__(self, policy: Any, env_kwargs: dict[str, Any], meta: dict[str, Any],
@@ -53,8 +74,9 @@ class PolicyAgent:
     def reset(self) -> None:
         """The policy has no memory between steps."""
 
-    def _batch(self, obs: dict[str, np.ndarray]):
-        return obs_tensor({k: np.asarray(v)[None] for k, v in obs.items()})
+    def _batch(self, obs: dict[str, np.ndarray] | np.ndarray):
+        check_input(self.policy.layout, obs, self.env_kwargs)
+        return obs_tensor({k: np.asarray(v)[None] for k, v in as_dict_obs(obs).items()})
 
     def logits(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The actor's action logits (n_actions,) for one raw observation (what the decision rule reads)."""
@@ -84,6 +106,7 @@ class PolicyAgent:
         :meth:`value_batch` of the same observation object reuses the pass.
         """
         del active
+        check_input(self.policy.layout, obs, self.env_kwargs, batched=True)
         with torch.no_grad():
             logits, value = self.policy(obs_tensor(obs))
         self._last_batch = (obs, value.numpy().reshape(-1).astype(np.float64))
@@ -96,6 +119,7 @@ class PolicyAgent:
         if self._last_batch is not None and self._last_batch[0] is obs:
             raw = self._last_batch[1]
         else:
+            check_input(self.policy.layout, obs, self.env_kwargs, batched=True)
             with torch.no_grad():
                 raw = self.policy(obs_tensor(obs))[1].numpy().reshape(-1).astype(np.float64)
         return raw * self.value_scale
@@ -166,25 +190,33 @@ class SB3Agent:
     ``value(obs)`` is the critic's estimate of the state's value under the greedy policy: PPO's
     ``V(s)``, DQN's ``max_a Q(s, a)``, SAC's ``min_i Q_i(s, μ(s))`` and DDPG's ``Q(s, μ(s))``.
 
+    ``act`` and ``value`` raise ``ValueError`` as :class:`PolicyAgent`'s do on an observation that is not
+    the policy's input.
+
     Args:
         policy: the SB3 policy module (``model.policy``), in eval mode.
         algo: the algorithm name.
         env_kwargs: the env options the policy was trained with.
         meta: the checkpoint's metadata.
+        observation_space: the env's observation space (SB3's policy may hold it transposed, see
+            :func:`visnav.algos.sb3_base.sb3_observation_space`).
     """
 
-    def __init__(self, policy: Any, algo: str, env_kwargs: dict[str, Any], meta: dict[str, Any]) -> None:
+    def __init__(self, policy: Any, algo: str, env_kwargs: dict[str, Any], meta: dict[str, Any],
+                 observation_space: spaces.Space) -> None:
         self.policy = policy
         self.algo = algo
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k in POLICY_ENV_KEYS}
         self.meta = meta
         self.continuous = isinstance(policy.action_space, spaces.Box)
+        self._input = ObservationLayout.from_space(observation_space)  # for the keys and shapes it checks
 
     def reset(self) -> None:
         """The policy has no memory between steps."""
 
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> int | np.ndarray:
         """The policy's action for one raw observation (``int``, or a float32 array if continuous)."""
+        check_input(self._input, obs, self.env_kwargs)
         with torch.no_grad():
             action, _ = self.policy.predict(obs, deterministic=deterministic)
         if self.continuous:
@@ -200,6 +232,7 @@ class SB3Agent:
     def value(self, obs: dict[str, np.ndarray]) -> float:
         """The critic's value of ``obs`` under the greedy policy (see the class docstring)."""
         policy = self.policy
+        check_input(self._input, obs, self.env_kwargs)
         with torch.no_grad():
             tensor, _ = policy.obs_to_tensor(obs)
             if self.algo in ("ppo", "transformer-ppo"):
@@ -219,8 +252,9 @@ def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any]) -> SB3Agent:
     """Rebuilds the policy of an SB3 checkpoint (as written by :func:`visnav.algos.sb3_base.save_model`).
 
     The policy network is rebuilt from the run's config exactly as ``train_sb3`` builds it (same
-    policy class, features extractor, encoder and head widths, same spaces) and its state dict is
-    loaded; optimizers and replay buffers are not needed to act.
+    policy class, features extractor, encoder, image keys and head widths, same spaces, channels-last
+    images transposed as SB3 does) and its state dict is loaded; optimizers and replay buffers are not
+    needed to act.
 
     Raises:
         visnav.algos.checkpoint.CheckpointError: the tensors do not fit the rebuilt policy.
@@ -233,17 +267,18 @@ def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any]) -> SB3Agent:
     algo_cls = _sb3_policy_class(algo)
     policy_cls = algo_cls.policy_aliases[policy_name(obs_space)]
     policy_kwargs = {"features_extractor_class": VisnavFeaturesExtractor,
-                     "features_extractor_kwargs": {"encoder": cfg["encoder"]},
+                     "features_extractor_kwargs": {"encoder": cfg["encoder"], "image_keys": cfg.get("image_keys")},
                      "net_arch": list(cfg.get("net_arch") or (256, 128))}
     if algo == "ddpg":
         policy_kwargs["n_critics"] = 1  # as stable_baselines3.DDPG builds its TD3 policy
-    policy = policy_cls(obs_space, act_space, lambda _: float(cfg.get("learning_rate", 3e-4)), **policy_kwargs)
+    policy = policy_cls(sb3_observation_space(obs_space), act_space, lambda _: float(cfg.get("learning_rate", 3e-4)),
+                        **policy_kwargs)
     try:
         policy.load_state_dict(module_state("policy", tensors))
     except (RuntimeError, KeyError) as exc:
         raise CheckpointError(f"checkpoint does not fit the {algo} policy: {str(exc).splitlines()[0]}") from exc
     policy.set_training_mode(False)
-    return SB3Agent(policy, algo, dict(cfg.get("env_kwargs") or {}), meta)
+    return SB3Agent(policy, algo, dict(cfg.get("env_kwargs") or {}), meta, obs_space)
 
 
 def load_agent(path: str | Path, decision: DecisionRule | None = None) -> PolicyAgent | SB3Agent:

@@ -126,7 +126,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     envs = make_vector_env(cfg.env_id, cfg.num_envs, cfg.env_kwargs, cfg.vectorization)
     # channels-last conv weights: about 1.5x faster forward + backward on CPU (oneDNN); same state dict
     policy = make_policy(envs.single_observation_space, envs.single_action_space, cfg.encoder,
-                         value_bounds=cfg.value_bounds, channels_last=True)
+                         image_keys=cfg.image_keys, value_bounds=cfg.value_bounds, channels_last=True)
     optimizer = adam(policy, cfg.learning_rate, ADAM_EPS)
     rng = np.random.default_rng(cfg.seed)
     n_actions = int(envs.single_action_space.n)

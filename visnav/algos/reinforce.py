@@ -53,10 +53,10 @@ class Config(CommonConfig):
     """Greedy reference rollout on held-out seeds every this many iterations (0 = use ``eval_every``)."""
     stability_window: int = 10
     """Stopping rule 2: stop when the last this many test success rates ..."""
-    stability_threshold: float = 0.01
-    """... differ by less than this (max − min; 0.01 = 1 %) ..."""
-    stability_min_success: float = 0.5
-    """... and the latest is at least this (so a policy stuck at 0 % is not "stable"; not in the paper)."""
+    stability_threshold: float = 1.0
+    """... differ by less than this many points (max − min; success rates are in %) ..."""
+    stability_min_success: float = 50.0
+    """... and the latest is at least this, in % (so a policy stuck at 0 % is not "stable"; not in the paper)."""
     min_grad_norm: float = 1e-5
     """Stopping rule 3: stop when the gradient norm falls below this."""
     max_grad_norm: float = 0.0
@@ -112,7 +112,8 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
     """Trains with ``cfg`` in ``run``; returns the last test, the stop reason and the final checkpoint."""
     torch.set_num_threads(cfg.torch_threads)
     envs = make_vector_env(cfg.env_id, cfg.num_envs, cfg.env_kwargs, cfg.vectorization)
-    policy = make_policy(envs.single_observation_space, envs.single_action_space, cfg.encoder, channels_last=True)
+    policy = make_policy(envs.single_observation_space, envs.single_action_space, cfg.encoder,
+                         image_keys=cfg.image_keys, channels_last=True)
     optimizer = adam(policy, cfg.learning_rate, 1e-8)
     step, iteration, baseline, tests = run.start_step, 0, None, []
     if run.restored is not None:

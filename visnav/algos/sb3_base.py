@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -25,6 +26,8 @@ from gymnasium.vector import VectorEnv
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import KVWriter, Logger
+from stable_baselines3.common.preprocessing import is_image_space, is_image_space_channels_first
+from stable_baselines3.common.vec_env import VecTransposeImage
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from visnav.algos.checkpoint import CheckpointError, module_state, module_tensors, optimizer_from, optimizer_state
@@ -140,6 +143,28 @@ def policy_name(space: spaces.Space) -> str:
     if isinstance(space, spaces.Dict):
         return "MultiInputPolicy"
     return "CnnPolicy" if len(space.shape) in (2, 3) else "MlpPolicy"
+
+
+def sb3_observation_space(space: spaces.Space) -> spaces.Space:
+    """The observation space an SB3 model builds its policy on for an env of ``space``.
+
+    SB3 wraps an env whose uint8 images are channels-last in ``VecTransposeImage`` (then every uint8
+    image entry is transposed to channels-first), so the policy sees, and its features extractor lays
+    out, the transposed space; a policy rebuilt from a checkpoint must be built on the same one.
+    """
+
+    def channels_last(sub: spaces.Space) -> bool:
+        return is_image_space(sub) and not is_image_space_channels_first(sub)
+
+    if isinstance(space, spaces.Dict):
+        if not any(channels_last(sub) for sub in space.spaces.values()):
+            return space
+        transposed = copy.deepcopy(space)  # keeps the key order, as VecTransposeImage does
+        for key, sub in space.spaces.items():
+            if is_image_space(sub):
+                transposed.spaces[key] = VecTransposeImage.transpose_space(sub, key)
+        return transposed
+    return VecTransposeImage.transpose_space(space) if channels_last(space) else space
 
 
 def replay_bytes(space: spaces.Space, action_space: spaces.Space, buffer_size: int, n_envs: int = 1) -> int:
@@ -281,7 +306,7 @@ def train_sb3(cfg: SB3Config, run: Run, algo_cls: type[BaseAlgorithm], algo_kwar
         check_replay_fits(genv, replay_buffer_size)
     env = SB3VecEnv(genv)
     policy_kwargs = {"features_extractor_class": VisnavFeaturesExtractor,
-                     "features_extractor_kwargs": {"encoder": encoder or cfg.encoder},
+                     "features_extractor_kwargs": {"encoder": encoder or cfg.encoder, "image_keys": cfg.image_keys},
                      "net_arch": list(cfg.net_arch)}
     model = algo_cls(policy_name(genv.single_observation_space), env, learning_rate=cfg.learning_rate,
                      gamma=cfg.gamma, policy_kwargs=policy_kwargs, seed=cfg.seed, device="cpu", verbose=0,

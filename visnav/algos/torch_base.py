@@ -39,17 +39,25 @@ def obs_tensor(obs: Any) -> dict[str, torch.Tensor]:
 
 
 def make_policy(observation_space: spaces.Space, action_space: spaces.Space, encoder: str,
-                channels_last: bool = False, **policy_kwargs: Any) -> ActorCritic:
+                channels_last: bool = False, image_keys: tuple[str, ...] | list[str] | None = None,
+                **policy_kwargs: Any) -> ActorCritic:
     """The shared-encoder actor-critic for a discrete-action env (one Box/Dict observation).
 
     ``channels_last`` stores the conv weights channels-last (NHWC), which oneDNN runs markedly faster
-    on CPU; the state dict is unchanged by it.
+    on CPU; the state dict is unchanged by it. ``image_keys`` is the config option of that name.
+
+    Raises:
+        ConfigError: a non-Discrete action space, an unknown encoder, bad ``image_keys``, an image too
+            small for the encoder or an observation space the policy cannot take.
     """
     if not isinstance(action_space, spaces.Discrete):
         raise ConfigError(f"env: this algorithm needs a Discrete action space, got {type(action_space).__name__}")
     try:
-        policy = build_policy(observation_space, action_space, encoder=encoder, **policy_kwargs)
+        policy = build_policy(observation_space, action_space, encoder=encoder, image_keys=image_keys,
+                              **policy_kwargs)
         return policy.to(memory_format=torch.channels_last) if channels_last else policy
+    except ConfigError:
+        raise
     except KeyError as exc:
         raise ConfigError(f"encoder: {exc.args[0]}") from exc
     except (TypeError, ValueError) as exc:
@@ -120,7 +128,7 @@ def load_policy(path: str | Path) -> tuple[ActorCritic, dict]:
     env = make_vector_env(cfg["env_id"], 1, cfg["env_kwargs"], cfg.get("vectorization", "auto"))
     bounds = cfg.get("value_bounds")
     policy = make_policy(env.single_observation_space, env.single_action_space, cfg["encoder"],
-                         value_bounds=tuple(bounds) if bounds else None)
+                         image_keys=cfg.get("image_keys"), value_bounds=tuple(bounds) if bounds else None)
     env.close()
     try:  # a pruned policy (visnav.deploy.compress) has narrower layers: resize, then load strictly
         load_pruned_state_dict(policy, module_state("policy", tensors))

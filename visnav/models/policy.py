@@ -14,7 +14,7 @@ from gymnasium import spaces
 from visnav.models.init import he_normal_, xavier_normal_
 from visnav.models.obs_layout import ObservationLayout, encode_observation
 from visnav.models.registration import FEATURE_DIM
-from visnav.models.registry import build_encoder
+from visnav.models.registry import build_layout_encoder
 
 
 @dataclass(frozen=True)
@@ -69,16 +69,10 @@ class ActorCritic(nn.Module):
         self.config = config = config or PolicyConfig()
         self.layout = layout
         self.n_outputs = n_outputs
+        self.encoder = build_layout_encoder(layout, config.encoder, config.feature_dim, **dict(config.encoder_kwargs))
         if layout.image_shape is not None:
-            self.encoder = build_encoder(
-                config.encoder,
-                layout.image_shape,
-                feature_dim=config.feature_dim,
-                **dict(config.encoder_kwargs),
-            )
             self.fused_dim = config.feature_dim + layout.vector_dim
         else:
-            self.encoder = build_encoder("mlp", (layout.vector_dim,), feature_dim=config.feature_dim)
             self.fused_dim = config.feature_dim
         self.actor = mlp(self.fused_dim, config.actor_hidden, n_outputs)
         self.critic = mlp(self.fused_dim, config.critic_hidden, 1)
@@ -156,22 +150,29 @@ def build_policy(
     action_space: spaces.Space,
     encoder: str = "res_attn_lite",
     scale_uint8: bool = True,
+    image_keys: tuple[str, ...] | list[str] | None = None,
     **config_kwargs: Any,
 ) -> ActorCritic:
     """Builds an actor-critic for any Box / Dict-of-Box observation space.
 
     Args:
         observation_space: e.g. the preprocessed visnav Dict (float rgb, depth, state), the raw
-            visnav Dict (uint8 images are then scaled by 1/255 inside), an image Box or a vector Box.
+            visnav Dict (uint8 images are then scaled by 1/255 inside), an image Box or a vector Box
+            (which Boxes are images: :func:`visnav.models.obs_layout.is_image_box`).
         action_space: ``Discrete`` (logits) or ``Box`` (actor outputs one value per dimension).
         encoder: image encoder name: ``paper_cnn``, ``res_attn``, ``res_attn_lite``, ``transformer``.
         scale_uint8: scale uint8 images by 1/255 inside the policy.
+        image_keys: the observation keys fed to the image encoder (``"obs"`` for a bare Box), the others
+            being flattened into the vector; ``None`` = by :func:`~visnav.models.obs_layout.is_image_box`.
         **config_kwargs: further :class:`PolicyConfig` fields (``value_bounds=(0, 100)``, ...).
 
     Returns:
         The policy module.
+
+    Raises:
+        visnav.config.ConfigError: bad ``image_keys``, or an image too small for ``encoder``.
     """
-    layout = ObservationLayout.from_space(observation_space, scale_uint8=scale_uint8)
+    layout = ObservationLayout.from_space(observation_space, scale_uint8=scale_uint8, image_keys=image_keys)
     return ActorCritic(layout, n_outputs_of(action_space), PolicyConfig(encoder=encoder, **config_kwargs))
 
 

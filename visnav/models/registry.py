@@ -11,10 +11,16 @@ from typing import Any
 import torch.nn as nn
 from gymnasium import spaces
 
+from visnav.config import ConfigError
+
 # importing the built-in encoder modules registers them (each applies register_encoder)
 from visnav.models import mlp, paper_cnn, res_attn, transformer  # noqa: F401
 from visnav.models.obs_layout import ObservationLayout
-from visnav.models.registration import ENCODERS
+from visnav.models.registration import ENCODERS, FEATURE_DIM
+
+#: the largest square side :func:`build_layout_encoder` tries when it looks for the smallest image an
+#: encoder takes (an encoder that fails at this size too fails for another reason than the size)
+_PROBE_SIDE = 256
 
 
 def available_encoders() -> list[str]:
@@ -58,3 +64,54 @@ def build_encoder(name: str, space_or_shape: spaces.Space | tuple[int, ...], **k
         return ENCODERS[name](in_shape=tuple(shape), **kwargs)
     return ENCODERS[name](in_shape=image_shape_of(space_or_shape), **kwargs)
 
+
+
+def build_layout_encoder(layout: ObservationLayout, encoder: str, feature_dim: int = FEATURE_DIM,
+                         **kwargs: Any) -> nn.Module:
+    """The encoder of an observation layout: ``encoder`` on its stacked image, or ``mlp`` on its vector
+    when it has no image.
+
+    Args:
+        layout: the observation layout.
+        encoder: registered image encoder name.
+        feature_dim: output width.
+        **kwargs: the image encoder's options.
+
+    Raises:
+        ConfigError: the image is smaller than ``encoder`` takes; the message names the image keys, their
+            size and the smallest square size the encoder takes.
+        KeyError: ``encoder`` is not registered.
+    """
+    if layout.image_shape is None:
+        return build_encoder("mlp", (layout.vector_dim,), feature_dim=feature_dim)
+    try:
+        return build_encoder(encoder, layout.image_shape, feature_dim=feature_dim, **kwargs)
+    except (RuntimeError, ValueError) as exc:
+        channels, height, width = layout.image_shape
+        side = _smallest_side(encoder, channels, min(height, width), feature_dim, kwargs)
+        if side is None:  # not a matter of size
+            raise
+        keys = ", ".join(repr(e.key) for e in layout.images)
+        raise ConfigError(f"encoder: the image {keys} is {height}×{width} pixels, too small for {encoder!r}, which "
+                          f"takes {side}×{side} or more; use another encoder, or image_keys: [] to feed the "
+                          f"observation to the MLP as a vector") from exc
+
+
+def _smallest_side(encoder: str, channels: int, failed: int, feature_dim: int, kwargs: dict[str, Any]) -> int | None:
+    """The smallest square side above ``failed`` at which ``encoder`` builds, or ``None`` if it fails at
+    :data:`_PROBE_SIDE` too (bisection: an encoder that builds at one size builds at every larger one)."""
+
+    def builds(side: int) -> bool:
+        try:
+            build_encoder(encoder, (channels, side, side), feature_dim=feature_dim, **kwargs)
+        except (RuntimeError, ValueError):
+            return False
+        return True
+
+    lo, hi = failed, _PROBE_SIDE
+    if lo >= hi or not builds(hi):
+        return None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if builds(mid) else (mid, hi)
+    return hi

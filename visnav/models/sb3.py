@@ -12,7 +12,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from visnav.models.obs_layout import ImageEntry, ObservationLayout, encode_observation
 from visnav.models.registration import FEATURE_DIM
-from visnav.models.registry import build_encoder
+from visnav.models.registry import build_layout_encoder
 
 
 class VisnavFeaturesExtractor(BaseFeaturesExtractor):
@@ -35,6 +35,7 @@ class VisnavFeaturesExtractor(BaseFeaturesExtractor):
         encoder: str = "res_attn_lite",
         feature_dim: int = FEATURE_DIM,
         normalize_images: bool = True,
+        image_keys: tuple[str, ...] | list[str] | None = None,
         **encoder_kwargs: Any,
     ) -> None:
         """Args:
@@ -42,9 +43,11 @@ class VisnavFeaturesExtractor(BaseFeaturesExtractor):
         encoder: registered encoder name.
         feature_dim: encoder output width.
         normalize_images: the SB3 policy's ``normalize_images`` flag.
+        image_keys: the keys fed to the image encoder (``"obs"`` for a bare Box); ``None`` = by
+            :func:`visnav.models.obs_layout.is_image_box`.
         **encoder_kwargs: encoder options.
         """
-        layout = ObservationLayout.from_space(observation_space, scale_uint8=True)
+        layout = ObservationLayout.from_space(observation_space, scale_uint8=True, image_keys=image_keys)
         # An image SB3 already scaled must not be scaled again.
         subspaces = observation_space.spaces if isinstance(observation_space, spaces.Dict) else None
         fixed = []
@@ -61,10 +64,7 @@ class VisnavFeaturesExtractor(BaseFeaturesExtractor):
             total = feature_dim + layout.vector_dim
         super().__init__(observation_space, features_dim=total)
         self.layout = layout
-        if layout.image_shape is None:
-            self.encoder = build_encoder("mlp", (layout.vector_dim,), feature_dim=feature_dim)
-        else:
-            self.encoder = build_encoder(encoder, layout.image_shape, feature_dim=feature_dim, **encoder_kwargs)
+        self.encoder = build_layout_encoder(layout, encoder, feature_dim, **encoder_kwargs)
 
     def forward(self, observations: dict[str, torch.Tensor] | torch.Tensor) -> torch.Tensor:
         """(B, ...) observations → (B, features_dim)."""
