@@ -17,8 +17,9 @@ def _run(args: argparse.Namespace) -> None:
     out = Path(args.out)
     if out.suffix != ".onnx":
         raise CLIError(f"--out must name a .onnx file, got {out}")
-    path = export_onnx(agent.policy, out, opset=args.opset, value_scale=getattr(agent, "value_scale", 1.0))
-    print(f"wrote {path} ({path.stat().st_size / 1e6:.3f} MB)")
+    path = export_onnx(agent.policy, out, opset=args.opset, value_scale=getattr(agent, "value_scale", 1.0),
+                       weights=args.weights)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.3f} MB, {args.weights} weights)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,4 +29,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_policy_source(p, "improved-reinforce / reinforce checkpoint file or run folder")
     p.add_argument("--out", required=True, help="ONNX file to write")
     p.add_argument("--opset", type=int, default=18, help="ONNX opset version")
+    # the choices are spelled out here: importing visnav.deploy.onnx_export would load torch for every visnav call
+    p.add_argument("--weights", choices=["int8", "fp16", "fp32"], default="int8",
+                   help="how the weights are stored (inputs and outputs are float32 in every case): int8 = ONNX "
+                        "Runtime dynamic quantisation (default: the smallest file, 0.32 MB for the shipped policy, "
+                        "same NSR on the sim test split, 97%% of its actions the same as fp32's); fp16 = float16 "
+                        "weights cast to float32 in the graph (half the fp32 file); fp32 = the exact graph "
+                        "(docs/models.md, 'Deployment')")
     p.set_defaults(func=_run)
