@@ -54,9 +54,10 @@ class DiscreteActions:
 
     def wheels(self, actions: np.ndarray) -> np.ndarray:
         a = np.asarray(actions, dtype=np.int64).reshape(-1)
-        if a.min() < 0 or a.max() > 5:
+        listed = a.tolist()  # batches are small: Python's min/max beat two NumPy reductions
+        if min(listed) < 0 or max(listed) > 5:
             raise ValueError(f"discrete actions must be in 0..5, got {a}")
-        return self.table[a]
+        return self.table.take(a, axis=0)
 
 
 class ContinuousActions:

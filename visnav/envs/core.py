@@ -15,8 +15,7 @@ therefore depend on its own seed and actions only, not on the instances it is ba
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -87,8 +86,7 @@ def side_by_side(camera: np.ndarray, top: np.ndarray) -> np.ndarray:
     return np.concatenate([cam, top], axis=1)
 
 
-@dataclass(frozen=True)
-class StepResult:
+class StepResult(NamedTuple):
     """What one step did to every instance.
 
     Attributes:
@@ -136,6 +134,8 @@ class NavCore:
         self.episode_lengths = np.zeros(n, dtype=np.int64)
         self._assemble = ObservationAssembler(cfg, n)
         self._sensor_rngs = [sensor_rng(i) for i in range(n)]
+        self._all = np.arange(n)
+        self._noise_on = cfg.noise.enabled
         self._track = track
         self._trail: list[tuple[float, float]] = []
         self._camera: np.ndarray | None = None  # instance 0's last sensed colour frame
@@ -193,11 +193,15 @@ class NavCore:
             start: their episodes just began; otherwise every instance has stepped and ``sel`` must be
                 ``None``.
         """
-        sel = np.arange(self.n) if sel is None else sel
-        rgb = self.sim.rgb[sel]  # fancy indexing: copies, which the sensors then change in place
-        depth = self.sim.depth[sel]
-        for k, i in enumerate(sel):
-            self._sense(int(i), rgb[k], depth[k])
+        if sel is None:
+            sel = self._all
+            rgb = self.sim.rgb.copy()  # copies, which the sensors then change in place
+            depth = self.sim.depth.copy()
+        else:
+            rgb = self.sim.rgb[sel]  # fancy indexing copies too
+            depth = self.sim.depth[sel]
+        for k, i in enumerate(sel.tolist()):
+            self._sense(i, rgb[k], depth[k])
             if i == 0:
                 self._camera = rgb[k]
         return self._assemble(self.sim, sel, rgb, depth, start)
@@ -210,7 +214,7 @@ class NavCore:
         precipitation = self.instances[i].weather.precipitation
         if precipitation > 0.0 and not self.sim.under_roof(i):
             apply_rain(rgb, depth, precipitation, rng, depth_range, out_rgb=rgb, out_depth=depth)
-        if self.cfg.noise.enabled:
+        if self._noise_on:
             rgb[...], depth[...] = apply_noise(rgb, depth, self.cfg.noise, rng, depth_range)
 
     def scenario_info(self, i: int) -> dict[str, Any]:

@@ -54,7 +54,7 @@ class ObservationAssembler:
             start: their episodes just began (the flow restarts); otherwise every instance has
                 stepped and ``sel`` covers all of them.
         """
-        obs = {"rgb": rgb, "depth": depth, "state": sim.state[sel].copy()}
+        obs = {"rgb": rgb, "depth": depth, "state": sim.state[sel]}  # fancy indexing copies
         if "route" in self.keys:
             obs["route"] = route_points(sim, sel)
         if "objects" in self.keys:
