@@ -16,6 +16,7 @@ from visnav.config import load_yaml
 from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import read_jsonl
 from visnav.pretrained import pretrained_checkpoint
+from visnav.reproduce.gif import outcome
 from visnav.reproduce.pipeline import INPUTS_FILE, fingerprints
 from visnav.reproduce.presets import MAIN, PRESETS, MainJob
 from visnav.reproduce.run import plan, run_preset
@@ -44,18 +45,34 @@ def test_main_job_writes_a_consistent_report(tmp_path):
         assert len(traces) == 3
         assert float(table[agent]["nsr"]) == pytest.approx(aggregate_metrics(traces)["nsr"], abs=0.01)
         assert summary[f"{agent}_nsr"] == pytest.approx(aggregate_metrics(traces)["nsr"])
+        # every metric has its interval, and the interval holds the value
+        for m in main_job.SUMMARY_METRICS:
+            if table[agent][m]:
+                assert float(table[agent][f"{m}_low"]) <= float(table[agent][m]) <= float(table[agent][f"{m}_high"])
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    # the Markdown table: one row per metric with its unit, the agents as columns, value (interval)
+    rows = [line for line in (tmp_path / "comparison.md").read_text().splitlines() if line.startswith("| ")]
+    assert rows[0] == "| metric | unit | pretrained | planner | short_training |"
+    assert rows[2].startswith("| nsr | % of episodes | ") and rows[6].startswith("| cte_rms | m | ")
+    assert ("lane keeping, not safety" in report) == main_job.deviates(main_job.results(tmp_path))
+    assert "visnav/assets/pretrained/" in report and "`pretrained/`" not in report
+    # the GIF is an evaluated episode of the pretrained policy, replayed: the same outcome as its record
+    shown = json.loads((tmp_path / "gif_episode.json").read_text())
+    recorded = {t.scenario_id: t for t in read_jsonl(tmp_path / "records" / "pretrained.jsonl")}[shown["scenario_id"]]
+    assert shown["outcome"] == outcome(recorded) and shown["steps"] == recorded.n_steps
+    assert f"Scenario `{shown['scenario_id']}`" in report
     # a second run redoes nothing and changes no file
     before = mtimes(tmp_path)
     assert run_preset(job, tmp_path, progress=False)["seconds"] == {}
     assert mtimes(tmp_path) == before
     # other shipped weights (the recorded fingerprint differs): the pretrained evaluation and what reads it
-    # are redone; the training, the planner and the GIF are not
+    # (the GIF shows one of its episodes) are redone; the training and the planner are not
     recorded = json.loads((tmp_path / INPUTS_FILE).read_text())
     recorded["evaluate/pretrained"]["inputs"] = "older weights"
     (tmp_path / INPUTS_FILE).write_text(json.dumps(recorded))
     redone = run_preset(job, tmp_path, progress=False)["seconds"]
-    assert set(redone) == {"evaluate/pretrained", "tables/comparison", "figures/learning_curve", "report"}
+    assert set(redone) == {"evaluate/pretrained", "tables/comparison", "figures/learning_curve", "gifs/pretrained_sim",
+                           "report"}
     after = mtimes(tmp_path)
     assert {p for p in after if p.startswith("records/") and after[p] != before[p]} == {"records/pretrained.jsonl"}
 

@@ -113,3 +113,21 @@ def test_fingerprints_follow_the_inputs_and_needs_come_first(tmp_path):
         fingerprints([stage, stage])
     with pytest.raises(ValueError, match="do not come before"):
         fingerprints(list(reversed(Job(tmp_path).stages())))
+
+
+def test_a_stage_summary_is_logged_when_it_finishes_and_when_a_rerun_skips_it(tmp_path):
+    job = Job(tmp_path)
+    stages = job.stages()
+    told = Stage("sum", job.add, (tmp_path / "sum.txt",), needs=("make/a", "make/b"),
+                 summary=lambda: f"total {(tmp_path / 'sum.txt').read_text()}")
+    lines: list[str] = []
+    run_stages(tmp_path, [*stages[:2], told], log=lines.append)
+    # the result as soon as the stage is done, before anything later runs
+    assert [x for x in lines if x.startswith("[3/3] sum:")] == [lines[-1]]
+    assert lines[-1].endswith("s: total 3")
+    lines.clear()
+    job.calls.clear()
+    run_stages(tmp_path, [*stages[:2], told], log=lines.append)
+    assert job.calls == []
+    assert lines == ["[3/3] sum: stored, made from the same inputs: total 3",
+                     "3 of 3 stages done before with the same inputs: skipped"]

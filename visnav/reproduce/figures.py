@@ -167,35 +167,27 @@ def fig12(train_returns: Mapping[str, np.ndarray], test_returns: Mapping[str, np
 FIGURES = ("fig8", "fig9", "fig10", "fig11", "fig12")
 
 
-def main_learning_curve(success: Sequence[tuple[int, float]], wall_s: Mapping[int, float],
-                        returns: Sequence[tuple[int, float]], references: Mapping[str, float], curve_episodes: int,
-                        path: Path) -> Path:
-    """The main job's learning curve: test-split success against steps beside the training episode returns.
-
-    Args:
-        success: ``(step, success rate in [0, 1])`` of the training-time greedy evaluations.
-        wall_s: training wall-clock seconds at those steps (annotated on the points).
-        returns: ``(step, episode return)`` of the training episodes (drawn with a sliding average of 10).
-        references: ``{label: success rate in %}`` drawn as horizontal lines (the planner, the pretrained policy).
-        curve_episodes: test scenarios per evaluation (in the legend).
-        path: output PNG.
-    """
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+def main_learning_curve_figure(success: Sequence[tuple[int, float]], wall_s: Mapping[int, float],
+                               returns: Sequence[tuple[int, float]], references: Mapping[str, float],
+                               curve_episodes: int) -> plt.Figure:
+    """The figure of :func:`main_learning_curve` (not saved). Both legends sit below their axes, so no
+    legend hides a point or a reference line."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.6))
     steps = [s for s, _ in success]
-    nsr = [100 * v for _, v in success]
+    nsr = [v for _, v in success]
     ax1.plot(steps, nsr, "o-", label=f"short training (first {curve_episodes} test scenarios)")
     for (name, value), (color, style) in zip(references.items(), [("grey", "--"), ("green", ":"), ("black", "-.")],
                                              strict=False):
         ax1.axhline(value, color=color, ls=style, label=f"{name} {value:.1f} %")
     ax1.set_xlabel("environment steps")
     ax1.set_ylabel("navigation success rate on the test split (%)")
-    ax1.set_ylim(0, 100)
+    ax1.set_ylim(0, 105)
     ax1.set_title("Learning curve (greedy evaluation)")
     for s, v in zip(steps, nsr, strict=True):
         if s in wall_s:
             ax1.annotate(f"{wall_s[s] / 60:.1f} min", (s, v), textcoords="offset points", xytext=(0, 6), fontsize=8,
                          ha="center")
-    ax1.legend(loc="lower right")
+    ax1.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8, frameon=False)
     if returns:
         x = [s for s, _ in returns]
         y = [v for _, v in returns]
@@ -204,5 +196,23 @@ def main_learning_curve(success: Sequence[tuple[int, float]], wall_s: Mapping[in
     ax2.set_xlabel("environment steps")
     ax2.set_ylabel("episode return")
     ax2.set_title("Training episode returns")
-    ax2.legend(loc="lower right")
-    return _save(fig, path)
+    if returns:
+        ax2.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8, frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def main_learning_curve(success: Sequence[tuple[int, float]], wall_s: Mapping[int, float],
+                        returns: Sequence[tuple[int, float]], references: Mapping[str, float], curve_episodes: int,
+                        path: Path) -> Path:
+    """The main job's learning curve: test-split success against steps beside the training episode returns.
+
+    Args:
+        success: ``(step, success rate in %)`` of the training-time greedy evaluations.
+        wall_s: training wall-clock seconds at those steps (annotated on the points).
+        returns: ``(step, episode return)`` of the training episodes (drawn with a sliding average of 10).
+        references: ``{label: success rate in %}`` drawn as horizontal lines (the planner, the pretrained policy).
+        curve_episodes: test scenarios per evaluation (in the legend).
+        path: output PNG.
+    """
+    return _save(main_learning_curve_figure(success, wall_s, returns, references, curve_episodes), path)

@@ -51,6 +51,8 @@ class Stage:
         needs: names of earlier stages whose outputs this one reads.
         workspace: further paths the stage writes to (a training's run folder), deleted with the
             outputs when the fingerprint changes.
+        summary: one line on what the finished outputs say (an evaluation's success rate), read from
+            them; logged as soon as the stage finishes, and for a stage a rerun skips.
     """
 
     name: str
@@ -59,6 +61,7 @@ class Stage:
     inputs: Any = None
     needs: tuple[str, ...] = ()
     workspace: tuple[Path, ...] = field(default_factory=tuple)
+    summary: Callable[[], str] | None = None
 
     @property
     def group(self) -> str:
@@ -114,7 +117,8 @@ def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] |
         out: the job's folder (created).
         stages: the job, in run order.
         groups: run only the stages of these groups (default: all); the others keep their outputs.
-        log: receives one line before and after each stage that runs, and a count of those skipped.
+        log: receives one line before and after each stage that runs (with its ``summary``), one with the
+            ``summary`` of each skipped stage that has one, and a count of those skipped.
 
     Returns:
         ``{stage name: wall seconds}`` of the stages that ran.
@@ -139,6 +143,8 @@ def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] |
         same = all(before.get(k) == v for k, v in now.items())
         if same and before.get("done") and all(p.exists() for p in stage.outputs):
             skipped += 1
+            if stage.summary is not None:
+                say(f"[{i}/{len(chosen)}] {stage.name}: stored, made from the same inputs: {stage.summary()}")
             continue
         if not same:
             stale = [p for p in (*stage.outputs, *stage.workspace) if p.exists()]
@@ -158,7 +164,8 @@ def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] |
         seconds[stage.name] = round(time.perf_counter() - start, 2)
         recorded[stage.name] = {**now, "done": uuid.uuid4().hex}  # a new run: the stages that read it are redone
         save()
-        say(f"[{i}/{len(chosen)}] {stage.name}: {seconds[stage.name]:.1f} s")
+        said = f": {stage.summary()}" if stage.summary is not None else ""
+        say(f"[{i}/{len(chosen)}] {stage.name}: {seconds[stage.name]:.1f} s{said}")
         atomic_write_text(out / TIMINGS_FILE, json.dumps({**_read_json(out / TIMINGS_FILE), **seconds}, indent=1))
     if skipped:
         say(f"{skipped} of {len(chosen)} stages done before with the same inputs: skipped")

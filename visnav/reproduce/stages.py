@@ -47,7 +47,7 @@ from visnav.planner import BatchPlannerAgent
 from visnav.pretrained import resolve
 from visnav.reproduce import figures as F
 from visnav.reproduce import tables as T
-from visnav.reproduce.gif import record_episode, write_gif
+from visnav.reproduce.gif import captioned_gif
 from visnav.reproduce.presets import OURS
 from visnav.reproduce.resources import machine, measure_agent
 from visnav.sim.suite import suite_groups
@@ -325,11 +325,10 @@ def measure_resources(checkpoints: Mapping[str, str | Path], path: str | Path, r
 
 def episode_gif(factory: AgentFactory, suite: str, path: str | Path, env_kwargs: Mapping[str, Any] | None = None,
                 max_frames: int = 120, max_steps: int | None = None, split: str = "test") -> Path:
-    """One greedy episode on the first instance of ``suite`` as a GIF (skipped when ``path`` exists)."""
+    """One greedy episode on the first instance of ``suite`` as a captioned GIF (skipped when ``path`` exists)."""
     path = Path(path)
     if not path.exists():
-        frames, _ = record_episode(factory, suite, split, 0, dict(env_kwargs or {}), max_steps=max_steps)
-        write_gif(frames, path, max_frames)
+        captioned_gif(factory, suite, path, split, 0, 0, dict(env_kwargs or {}), max_frames, max_steps)
     return path
 
 
