@@ -50,7 +50,8 @@ def curve(run: Path) -> list[tuple[int, float, float]]:
         for r in csv.DictReader(fh):
             if r["name"] in ("eval/success_rate", "eval/train_wall_s"):
                 rows.setdefault(int(r["step"]), {})[r["name"]] = float(r["value"])
-    return [(s, 100 * v["eval/success_rate"], v.get("eval/train_wall_s", float("nan")))
+    # eval/success_rate is in % (runs trained before visnav logged it in % hold fractions: train them again)
+    return [(s, v["eval/success_rate"], v.get("eval/train_wall_s", float("nan")))
             for s, v in sorted(rows.items()) if "eval/success_rate" in v]
 
 

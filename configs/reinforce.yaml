@@ -54,10 +54,10 @@ max_iterations: 100000
 test_every: 1
 # Stopping rule 2: stop when the last this many test success rates ...
 stability_window: 10
-# ... differ by less than this (max − min; 0.01 = 1 %) ...
-stability_threshold: 0.01
-# ... and the latest is at least this (so a policy stuck at 0 % is not "stable"; not in the paper).
-stability_min_success: 0.5
+# ... differ by less than this many points (max − min; success rates are in %) ...
+stability_threshold: 1.0
+# ... and the latest is at least this, in % (so a policy stuck at 0 % is not "stable"; not in the paper).
+stability_min_success: 50.0
 # Stopping rule 3: stop when the gradient norm falls below this.
 min_grad_norm: 1.0e-05
 # Clip the gradient norm at this (0 = no clipping, as in the paper).

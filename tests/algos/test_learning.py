@@ -28,7 +28,7 @@ def test_untrained_policy_fails_the_straight_road():
     env = make_vector_env("VisNav-Straight-v0", 1, FAST_ENV)
     policy = make_policy(env.single_observation_space, env.single_action_space, "paper_cnn")
     evaluator = Evaluator("VisNav-Straight-v0", FAST_ENV, 32, 1_000_000)
-    assert evaluator(decide(policy))["success_rate"] < 0.3
+    assert evaluator(decide(policy))["success_rate"] < 30.0  # in %
 
 
 def test_improved_reinforce_learns_straight_road(tmp_path):
@@ -36,10 +36,10 @@ def test_improved_reinforce_learns_straight_road(tmp_path):
     result = train("improved-reinforce", tmp_path / "run", **STRAIGHT)
     elapsed = time.perf_counter() - t0
     assert result["step"] >= STRAIGHT_BUDGET
-    assert result["eval"]["success_rate"] >= 0.9
+    assert result["eval"]["success_rate"] >= 90.0  # in %, as every visnav rate
     assert elapsed < 180
     train_success = metric(tmp_path / "run", "charts/success_rate")
-    assert train_success[0][1] < 0.5 < train_success[-1][1]  # it learned during the run
+    assert train_success[0][1] < 50.0 < train_success[-1][1]  # it learned during the run (in %)
     sps = metric(tmp_path / "run", "charts/SPS")
     assert sps and all(v > 0 for _, v in sps)
 

@@ -85,7 +85,7 @@ def test_training_evaluates_with_the_configured_rule(tmp_path, capsys):
                  "--set", "decision_rule=interpolation", "--set", "interpolation_smoothing=0.3",
                  "--set", "eval_episodes=2", "--no-progress", "--json"]) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert 0.0 <= result["eval"]["success_rate"] <= 1.0
+    assert 0.0 <= result["eval"]["success_rate"] <= 100.0
     assert visnav.load_agent(out).decision == DecisionRule("interpolation", 0.3)
     bad = ["train", "--algo", "improved-reinforce", "--steps", "160", "--no-progress"]
     assert main([*bad, "--env", "CartPole-v1", "--out", str(tmp_path / "cp"), "--set",

@@ -13,6 +13,7 @@ from visnav.algos.config import CommonConfig
 from visnav.algos.envs import eval_env_kwargs
 from visnav.algos.torch_base import decide, load_policy
 from visnav.cli import main
+from visnav.eval.metrics import aggregate_metrics
 from visnav.eval.records import read_jsonl
 from visnav.eval.runner import (
     EVAL_SEED,
@@ -65,7 +66,9 @@ def test_training_time_evaluation_and_visnav_evaluate_give_a_checkpoint_the_same
     assert [t.success for t in traces] == [e.success for e in during_training]
     assert [t.n_steps for t in traces] == [e.length for e in during_training]
     assert [float(t.reward.sum()) for t in traces] == pytest.approx([e.episode_return for e in during_training])
-    assert summary["success_rate"] == pytest.approx(np.mean([t.success for t in traces]))
+    # the same scale as the records' nsr: percent
+    assert summary["success_rate"] == pytest.approx(100 * np.mean([t.success for t in traces]))
+    assert summary["success_rate"] == pytest.approx(aggregate_metrics(traces)["nsr"])
 
 
 @pytest.mark.parametrize("suite", ["sim", "robustness/gaussian_snr20"])

@@ -83,7 +83,7 @@ class RunLogger:
             values["charts/episodic_length"] = sum(lens) / len(lens)
             known = [s for s in succ if s is not None]
             if known:
-                values["charts/success_rate"] = sum(known) / len(known)
+                values["charts/success_rate"] = 100.0 * sum(known) / len(known)  # in %, as every visnav rate
             self._episodes.clear()
         self.scalars(values, step)
         self._last_time, self._last_step = now, step

@@ -31,7 +31,7 @@ def _run(args: argparse.Namespace) -> None:
     else:
         ev = result.get("eval", {})
         success = ev.get("success_rate", float("nan"))
-        shown = f"{success:.1%}" if success == success else "n/a"
+        shown = f"{success:.1f} %" if success == success else "n/a"
         print(f"{args.algo}: {result.get('step')} steps, greedy success {shown}, "
               f"return {ev.get('episodic_return', float('nan')):.1f}; checkpoint {result.get('checkpoint')}")
 

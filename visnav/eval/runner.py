@@ -538,7 +538,7 @@ class Evaluator:
         """Evaluates ``act`` (batched observation → commands).
 
         Returns:
-            ``success_rate`` (NaN when the env reports no success flag), ``episodic_return``,
+            ``success_rate`` (in %, NaN when the env reports no success flag), ``episodic_return``,
             ``episodic_length`` (means over the scenarios).
         """
         return summarize(self.run(ActAgent(act)))
@@ -558,11 +558,11 @@ def training_evaluator(cfg: Any) -> Callable[[dict[str, Any]], Evaluator]:
 
 
 def summarize(episodes: Sequence[Episode]) -> dict[str, float]:
-    """``success_rate`` (over the episodes with a success flag; NaN without any), ``episodic_return`` and
-    ``episodic_length`` (means)."""
+    """``success_rate`` (percent of the episodes with a success flag: the scale of every rate in visnav,
+    ``nsr`` included; NaN without any), ``episodic_return`` and ``episodic_length`` (means)."""
     flags = [e.success for e in episodes if e.success is not None]
     return {
-        "success_rate": float(np.mean(flags)) if flags else math.nan,
+        "success_rate": 100.0 * float(np.mean(flags)) if flags else math.nan,
         "episodic_return": float(np.mean([e.episode_return for e in episodes])) if episodes else math.nan,
         "episodic_length": float(np.mean([e.length for e in episodes])) if episodes else math.nan,
     }

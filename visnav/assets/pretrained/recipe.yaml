@@ -27,7 +27,7 @@ imitation_anchor_coef: 1.0
 # colour balance per sample, and 15 % of its colour images replaced by flat grey (RAD-style augmentation)
 imitation_augment: 0.6
 imitation_rgb_dropout: 0.15
-# greedy evaluation on all 200 test-split scenarios (eval/success_rate = NSR / 100, eval/train_wall_s)
+# greedy evaluation on all 200 test-split scenarios (eval/success_rate = NSR, in %; eval/train_wall_s)
 eval_every: 100000
 eval_episodes: 200
 checkpoint_every: 20000
