@@ -594,6 +594,40 @@ def _clear_of(mask: np.ndarray, clearance: float, cell: float) -> np.ndarray:
     return cv2.erode(mask, _clearance_kernel(clearance, cell), borderType=cv2.BORDER_CONSTANT, borderValue=1)
 
 
+def _free_mask(world: W.World, robot_radius: float, obstacle_clearance: float, cell: float) -> np.ndarray:
+    """:func:`free_space`'s grid as uint8 (1 = free)."""
+    scale = world.cell / cell
+    h = max(1, int(round(world.raster.shape[0] * scale)))
+    w = max(1, int(round(world.raster.shape[1] * scale)))
+    drivable = cv2.LUT(cv2.resize(world.raster, (w, h), interpolation=cv2.INTER_NEAREST), _DRIVABLE_LUT)
+    free = _clear_of(drivable, robot_radius + 0.5 * cell, cell)
+    blocked = np.zeros((h, w), dtype=np.uint8)  # 1 = covered by a static obstacle
+    shift = 3
+    for o, motion in zip(world.obstacles, world.dynamics, strict=True):
+        if o[W.OBS_COLLIDES] == 0 or motion[W.DYN_MODE] != W.MODE_STATIC:
+            continue
+        if o[W.OBS_SHAPE] == 0:
+            centre = _to_px(np.array([[o[W.OBS_X], o[W.OBS_Y]]]), world.raster_origin, cell, shift)[0, 0]
+            cv2.circle(blocked, (int(centre[0]), int(centre[1])), int(round(o[W.OBS_HL] / cell * 8)), 1, -1,
+                       shift=shift)
+        else:
+            c, s = math.cos(o[W.OBS_YAW]), math.sin(o[W.OBS_YAW])
+            hl, hw = o[W.OBS_HL], o[W.OBS_HW]
+            corners = np.array([(o[W.OBS_X] + c * a * hl - s * bb * hw, o[W.OBS_Y] + s * a * hl + c * bb * hw)
+                                for a, bb in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+            cv2.fillConvexPoly(blocked, _to_px(corners, world.raster_origin, cell, shift), 1, shift=shift)
+    x, y, bw, bh = cv2.boundingRect(blocked)
+    if bw > 0:
+        # only pixels within the kernel's reach of the obstacles' bounding box can lose clearance,
+        # and every blocked pixel that reaches them lies inside it: erode just that window
+        kernel = _clearance_kernel(obstacle_clearance + 0.5 * cell, cell)
+        r = kernel.shape[0] // 2
+        y0, y1, x0, x1 = max(0, y - r), min(h, y + bh + r), max(0, x - r), min(w, x + bw + r)
+        window = _clear_of(1 - blocked[y0:y1, x0:x1], obstacle_clearance + 0.5 * cell, cell)
+        free[y0:y1, x0:x1] &= window
+    return free
+
+
 def free_space(world: W.World, robot_radius: float = 0.25, obstacle_clearance: float = 0.52,
                cell: float = 0.1) -> tuple[np.ndarray, tuple[float, float], float]:
     """Occupancy of robot-centre positions that keep clear of kerbs and static obstacles.
@@ -612,46 +646,29 @@ def free_space(world: W.World, robot_radius: float = 0.25, obstacle_clearance: f
     Returns:
         ``(free, origin, cell)``: boolean grid (rows = y), its world origin and cell size.
     """
-    scale = world.cell / cell
-    h = max(1, int(round(world.raster.shape[0] * scale)))
-    w = max(1, int(round(world.raster.shape[1] * scale)))
-    drivable = cv2.LUT(cv2.resize(world.raster, (w, h), interpolation=cv2.INTER_NEAREST), _DRIVABLE_LUT)
-    obstacle_mask = np.ones((h, w), dtype=np.uint8)
-    shift = 3
-    for o, motion in zip(world.obstacles, world.dynamics, strict=True):
-        if o[W.OBS_COLLIDES] == 0 or motion[W.DYN_MODE] != W.MODE_STATIC:
-            continue
-        if o[W.OBS_SHAPE] == 0:
-            centre = _to_px(np.array([[o[W.OBS_X], o[W.OBS_Y]]]), world.raster_origin, cell, shift)[0, 0]
-            cv2.circle(obstacle_mask, (int(centre[0]), int(centre[1])), int(round(o[W.OBS_HL] / cell * 8)), 0, -1,
-                       shift=shift)
-        else:
-            c, s = math.cos(o[W.OBS_YAW]), math.sin(o[W.OBS_YAW])
-            hl, hw = o[W.OBS_HL], o[W.OBS_HW]
-            corners = np.array([(o[W.OBS_X] + c * a * hl - s * bb * hw, o[W.OBS_Y] + s * a * hl + c * bb * hw)
-                                for a, bb in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
-            cv2.fillConvexPoly(obstacle_mask, _to_px(corners, world.raster_origin, cell, shift), 0, shift=shift)
-    kerb_free = _clear_of(drivable, robot_radius + 0.5 * cell, cell)
-    obstacle_free = _clear_of(obstacle_mask, obstacle_clearance + 0.5 * cell, cell)
-    return (kerb_free & obstacle_free).astype(bool), world.raster_origin, cell
+    return _free_mask(world, robot_radius, obstacle_clearance, cell).astype(bool), world.raster_origin, cell
 
 
 def is_solvable(world: W.World, robot_radius: float = 0.25) -> bool:
-    """True when start and goal are connected through :func:`free_space`."""
-    free, origin, cell = free_space(world, robot_radius)
-    n, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=8)
-    del n
+    """True when start and goal are connected (8-connected) through :func:`free_space`."""
+    cell = 0.1
+    free = _free_mask(world, robot_radius, 0.52, cell)
+    origin = world.raster_origin
 
-    def label_at(x: float, y: float) -> int:
+    def pixel(x: float, y: float) -> tuple[int, int] | None:
         ix = int((x - origin[0]) / cell)
         iy = int((y - origin[1]) / cell)
-        if not (0 <= iy < labels.shape[0] and 0 <= ix < labels.shape[1]):
-            return 0
-        return int(labels[iy, ix])
+        if not (0 <= iy < free.shape[0] and 0 <= ix < free.shape[1]) or not free[iy, ix]:
+            return None
+        return ix, iy
 
-    a = label_at(world.start[0], world.start[1])
-    b = label_at(world.goal[0], world.goal[1])
-    return a != 0 and a == b
+    a = pixel(world.start[0], world.start[1])
+    b = pixel(world.goal[0], world.goal[1])
+    if a is None or b is None:
+        return False
+    # fill the start's component only (cheaper than labelling every component of the grid)
+    cv2.floodFill(free, None, a, 2, 0, 0, 8)
+    return bool(free[b[1], b[0]] == 2)
 
 
 MAX_ATTEMPTS = 20
