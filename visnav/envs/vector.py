@@ -140,6 +140,11 @@ class VisNavVectorEnv(VectorEnv):
         return obs, result.rewards.astype(np.float64), result.terminated, result.truncated, info
 
     def render(self) -> np.ndarray | None:
+        """Instance 0's camera view beside its top-down map, (H, W, 3) uint8; ``None`` without a render mode.
+
+        One frame, not Gymnasium's tuple of one frame per sub-environment: only instance 0's path is tracked
+        for the map.
+        """
         if self.render_mode is None or self.instances[0] is None:
             return None
         return self._core.render()
