@@ -10,7 +10,8 @@ def _run(args: argparse.Namespace) -> None:
     if args.what == "env":
         from visnav.bench import env as bench_env
 
-        results = bench_env.run(steps=args.steps, seed=args.seed, extra={} if args.sunny_only else None)
+        results = bench_env.run(steps=args.steps, seed=args.seed, extra={} if args.sunny_only else None,
+                                against=args.against, repeats=args.repeats)
         print(json.dumps(results, indent=2) if args.json else bench_env.to_markdown(results))
     elif args.what == "model":
         from visnav.bench import model as bench_model
@@ -37,4 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="env only: seed of the scenes and random actions")
     p.add_argument("--sunny-only", action="store_true",
                    help="env only: skip the second scene (heavy rain with every sensor noise on)")
+    p.add_argument("--against", metavar="REV",
+                   help="env only: also measure git commit REV (in a temporary worktree) beside this checkout "
+                        "and print the ratios")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="env only: interleaved repeats of the ViZDoom and --against comparisons (median)")
     p.set_defaults(func=_run)
