@@ -85,6 +85,17 @@ def test_evaluate_cli_takes_a_continuous_checkpoint(runs, algo, capsys, tmp_path
     assert trace.seed == json.loads(next((runs[algo] / "checkpoints").glob("*.json")).read_text())["config"]["seed"]
 
 
+def test_sb3_agent_names_a_wrong_observation(runs):
+    agent = visnav.load_agent(runs["dqn"])
+    obs, _ = gym.make("VisNav-Straight-v0").reset(seed=0)  # 64x64: the run trained at 32x32
+    fix = r"gym\.make\(ID, \*\*agent\.env_kwargs\), here gym\.make\(ID, width=32, height=32\)"
+    with pytest.raises(ValueError, match=r"'rgb' has shape \(3, 64, 64\) instead of \(3, 32, 32\).*" + fix):
+        agent.act(obs)
+    with pytest.raises(ValueError, match=r"missing key 'state'"):
+        agent.value({k: v for k, v in gym.make("VisNav-Straight-v0", **agent.env_kwargs).reset(seed=0)[0].items()
+                     if k != "state"})
+
+
 def test_corrupt_sb3_checkpoint_is_a_checkpoint_error(runs, tmp_path):
     folder = tmp_path / "checkpoints"
     folder.mkdir()

@@ -1,4 +1,4 @@
-"""Actor-critic: fusion widths, initialisation, bounded value, generality over spaces."""
+"""Actor-critic: fusion widths, initialisation, bounded value, generality over spaces (image or vector)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,11 @@ import torch
 import torch.nn as nn
 from gymnasium import spaces
 
+from visnav.config import ConfigError
 from visnav.models import build_policy, visnav_observation_space
+from visnav.models.mlp import MLPEncoder
+from visnav.models.obs_layout import ObservationLayout, is_image_box
+from visnav.models.paper_cnn import PaperCNN
 
 
 def random_obs(space: spaces.Space, batch: int = 2):
@@ -111,3 +115,78 @@ def test_act_greedy_and_sampled():
     logits, _ = policy(obs)
     torch.testing.assert_close(greedy, logits.argmax(-1))
     assert policy.act(obs, deterministic=False).shape == (5,)
+
+
+@pytest.mark.parametrize(
+    ("space", "image_shape", "vector_dim"),
+    [
+        (spaces.Box(0, 255, (16, 16, 3), np.uint8), (3, 16, 16), 0),  # RGB, channels last
+        (spaces.Box(0, 255, (3, 16, 16), np.uint8), (3, 16, 16), 0),  # RGB, channels first
+        (spaces.Box(0, 255, (64, 64), np.uint8), (1, 64, 64), 0),  # grey image without a channel axis
+        (spaces.Box(0.0, 1.0, (1, 16, 16), np.float32), (1, 16, 16), 0),  # float image
+        (spaces.Box(-1.0, 1.0, (5, 5), np.float32), None, 25),  # 5 vehicles x 5 features (driving envs)
+        (spaces.Box(0.0, 1.0, (64, 64), np.float32), None, 4096),  # any float 2-D Box is a table
+        (spaces.Box(0, 255, (7, 7, 3), np.uint8), None, 147),  # a grid world's symbolic 7x7 view
+        (spaces.Box(-1.0, 1.0, (4, 5, 5), np.float32), None, 100),  # stacked tables
+        (spaces.Box(-1.0, 1.0, (2, 3, 4, 5), np.float32), None, 120),  # higher rank: flattened
+        (spaces.Box(-1.0, 1.0, (17,), np.float32), None, 17),
+    ],
+)
+def test_image_or_vector_as_the_field_decides(space, image_shape, vector_dim):
+    layout = ObservationLayout.from_space(space)
+    assert (layout.image_shape, layout.vector_dim) == (image_shape, vector_dim)
+    assert is_image_box(space) == (image_shape is not None)
+    policy = build_policy(space, spaces.Discrete(3), encoder="paper_cnn")
+    assert isinstance(policy.encoder, PaperCNN if image_shape else MLPEncoder)
+    logits, value = policy(random_obs(space, 2))
+    assert logits.shape == (2, 3) and value.shape == (2,)
+
+
+def test_dict_of_every_kind_splits_by_entry():
+    space = spaces.Dict({"camera": spaces.Box(0, 255, (16, 16, 3), np.uint8),
+                         "vehicles": spaces.Box(-1, 1, (5, 5), np.float32),
+                         "speed": spaces.Box(0, 1, (1,), np.float32)})
+    layout = ObservationLayout.from_space(space)
+    assert [e.key for e in layout.images] == ["camera"] and layout.images[0].channels_last
+    assert layout.vector_keys == ("speed", "vehicles") and layout.vector_dim == 26
+    policy = build_policy(space, spaces.Discrete(2), encoder="paper_cnn")
+    assert policy.fused_dim == 256 + 26
+
+
+def test_image_keys_override_the_rule():
+    table = spaces.Box(-1.0, 1.0, (12, 12), np.float32)
+    forced = build_policy(table, spaces.Discrete(2), encoder="paper_cnn", image_keys=["obs"])
+    assert forced.layout.image_shape == (1, 12, 12) and isinstance(forced.encoder, PaperCNN)
+    image = spaces.Box(0, 255, (3, 16, 16), np.uint8)
+    flat = build_policy(image, spaces.Discrete(2), encoder="paper_cnn", image_keys=[])
+    assert flat.layout.image_shape is None and flat.layout.vector_dim == 768 and isinstance(flat.encoder, MLPEncoder)
+    space = spaces.Dict({"a": image, "b": spaces.Box(-1, 1, (3,), np.float32)})
+    with pytest.raises(ConfigError, match=r"^image_keys: 'cam' is not an observation key \(keys: a, b\)$"):
+        ObservationLayout.from_space(space, image_keys=["cam"])
+    with pytest.raises(ConfigError, match=r"^image_keys: 'b' has shape \(3,\); an image has 2 or 3 axes$"):
+        ObservationLayout.from_space(space, image_keys=["a", "b"])
+
+
+@pytest.mark.parametrize(
+    ("shape", "encoder", "smallest", "image_keys"),
+    [((3, 9, 9), "paper_cnn", 11, None),  # an image by the rule, too small for the paper's CNN
+     ((3, 7, 7), "transformer", 8, ["cam"])],  # a vector by the rule, forced to be an image
+)
+def test_too_small_image_is_a_config_error_naming_the_size(shape, encoder, smallest, image_keys):
+    space = spaces.Dict({"cam": spaces.Box(0, 255, shape, np.uint8), "v": spaces.Box(-1, 1, (2,), np.float32)})
+    h, w = shape[1:]
+    with pytest.raises(ConfigError, match=rf"^encoder: the image 'cam' is {h}×{w} pixels, too small for '{encoder}', "
+                                          rf"which takes {smallest}×{smallest} or more; .*image_keys: \[\]"):
+        build_policy(space, spaces.Discrete(2), encoder=encoder, image_keys=image_keys)
+    big = spaces.Box(0, 255, (3, smallest, smallest), np.uint8)
+    assert build_policy(big, spaces.Discrete(2), encoder=encoder).layout.image_shape == (3, smallest, smallest)
+
+
+def test_problems_name_missing_keys_and_wrong_shapes():
+    layout = ObservationLayout.from_space(visnav_observation_space(32, 32))
+    good = {k: np.zeros(s.shape) for k, s in visnav_observation_space(32, 32).spaces.items()}
+    assert layout.problems(good) == [] and layout.problems({**good, "extra": 1}) == []
+    assert layout.problems({k: v[None].repeat(4, 0) for k, v in good.items()}, batched=True) == []
+    wrong = {"rgb": np.zeros((3, 64, 64))}
+    assert layout.problems(wrong) == ["missing keys 'depth', 'state'",
+                                      "'rgb' has shape (3, 64, 64) instead of (3, 32, 32)"]
