@@ -99,7 +99,8 @@ def test_export_matches_the_torch_policy(checkpoint, tmp_path, capsys):
     from visnav.deploy import OnnxPolicy
 
     onnx_file = tmp_path / "policy.onnx"
-    assert main(["export", "--checkpoint", str(checkpoint), "--out", str(onnx_file)]) == 0
+    # the exact fp32 graph (the int8 default's agreement: tests/deploy/test_onnx.py)
+    assert main(["export", "--checkpoint", str(checkpoint), "--weights", "fp32", "--out", str(onnx_file)]) == 0
     agent = visnav.load_agent(checkpoint)
     env = gym.make("VisNav-Straight-v0", **agent.env_kwargs)
     obs, _ = env.reset(seed=3)
