@@ -49,6 +49,26 @@ def test_load_agent_pretrained_drives_an_episode():
     assert isinstance(agent.value(obs), float)
 
 
+def test_pretrained_agent_names_what_an_observation_lacks():
+    agent = visnav.load_agent("pretrained")
+    assert agent.env_kwargs == {"observation_keys": ["rgb", "depth", "state", "route"]}
+    fix = (r"gym\.make\(ID, \*\*agent\.env_kwargs\), "
+           r"here gym\.make\(ID, observation_keys=\['rgb', 'depth', 'state', 'route'\]\)")
+    obs, _ = gym.make("VisNav-Curve-v0").reset(seed=0)  # the default keys: no route (a bare KeyError before)
+    with pytest.raises(ValueError, match=r"^observation does not fit the agent \(missing key 'route'\): .*" + fix):
+        agent.act(obs)
+    small, _ = gym.make("VisNav-Curve-v0", width=32, height=32, **agent.env_kwargs).reset(seed=0)
+    with pytest.raises(ValueError, match=r"'rgb' has shape \(3, 32, 32\) instead of \(3, 64, 64\); 'depth' has shape"):
+        agent.value(small)
+    vec = gym.make_vec("VisNav-Curve-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    batch, _ = vec.reset(seed=0)
+    with pytest.raises(ValueError, match="missing key 'route'"):
+        agent.act_batch(batch)
+    vec.close()
+    right, _ = gym.make("VisNav-Curve-v0", **agent.env_kwargs).reset(seed=0)
+    assert agent.act(right) == int(agent.logits(right).argmax())
+
+
 @pytest.mark.slow
 def test_evaluate_pretrained_cli_prints_nsr():
     proc = subprocess.run([sys.executable, "-m", "visnav.cli", "evaluate", "--pretrained", "--suite", "sim",
