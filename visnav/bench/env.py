@@ -91,6 +91,8 @@ def _vizdoom(width: int, height: int, steps: int, seed: int) -> float:
 
     game = vzd.DoomGame()
     game.load_config(os.path.join(vzd.scenarios_path, "basic.cfg"))
+    ini = tempfile.TemporaryDirectory(prefix="visnav-vizdoom-")
+    game.set_doom_config_path(os.path.join(ini.name, "_vizdoom.ini"))  # not into the working directory
     game.set_window_visible(False)
     game.set_sound_enabled(False)
     game.set_screen_resolution(getattr(vzd.ScreenResolution, f"RES_{width}X{height}"))
@@ -116,6 +118,7 @@ def _vizdoom(width: int, height: int, steps: int, seed: int) -> float:
         return steps / (time.perf_counter() - t0)
     finally:
         game.close()
+        ini.cleanup()
 
 
 def compare_vizdoom(steps: int, seed: int, repeats: int) -> dict[str, Any]:
