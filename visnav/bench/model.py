@@ -11,7 +11,8 @@ For every encoder (as a whole actor-critic policy: encoder + 264-d fusion + acto
   embedded deployment would hold, ONNX Runtime itself included);
 
 and the per-frame cost of the perception front-end (preprocessing with undistortion, median,
-CLAHE, depth fill/filter; plus DIS flow features).
+CLAHE, depth fill/filter; plus DIS flow features); and, for the shipped pretrained policy, the ONNX
+file size and ORT latency of each weight format ``visnav export --weights`` offers.
 """
 
 from __future__ import annotations
@@ -34,9 +35,11 @@ import torch
 from gymnasium import spaces
 from torch.utils.flop_counter import FlopCounterMode
 
+from visnav.agents import load_agent
 from visnav.deploy import OnnxPolicy, export_onnx
+from visnav.deploy.onnx_export import DEFAULT_WEIGHTS, WEIGHT_FORMATS
 from visnav.models import build_policy, visnav_observation_space
-from visnav.models.pruning import count_params, prune_policy
+from visnav.models.pruning import count_params, example_inputs, prune_policy
 from visnav.perception import FlowConfig, PerceptionPipeline, PreprocessConfig
 from visnav.sim.camera import CameraConfig
 
@@ -136,6 +139,32 @@ def measure_policy(
     return row
 
 
+def measure_exports(policy: torch.nn.Module, workdir: Path, runs: int, warmup: int,
+                    value_scale: float = 1.0) -> list[dict[str, Any]]:
+    """File size and batch-1 ORT latency of ``policy``'s export in each of :data:`WEIGHT_FORMATS`.
+
+    Args:
+        policy: the policy to export (its observation layout gives the random inputs).
+        workdir: folder for the ONNX files.
+        runs: timed calls per latency figure.
+        warmup: untimed calls before timing.
+        value_scale: passed on to :func:`export_onnx` (as ``visnav export`` does).
+
+    Returns:
+        One row per format: ``weights``, ``onnx_file_mb`` (10^6 bytes) and ``ort`` (median / p95 ms).
+    """
+    policy.eval()
+    torch.manual_seed(0)
+    obs = {k: t.numpy() for k, t in zip(policy.layout.keys, example_inputs(policy), strict=True)}
+    rows = []
+    for weights in WEIGHT_FORMATS:
+        path = export_onnx(policy, workdir / f"exported_{weights}.onnx", value_scale=value_scale, weights=weights)
+        ort_policy = OnnxPolicy(path, intra_op_threads=1)
+        rows.append({"weights": weights, "onnx_file_mb": path.stat().st_size / 1e6,
+                     "ort": latency_ms(lambda ort_policy=ort_policy: ort_policy(obs), runs, warmup)})
+    return rows
+
+
 def measure_perception(height: int, width: int, runs: int, warmup: int) -> dict[str, Any]:
     """Per-frame preprocessing and preprocessing + flow latency on a moving synthetic scene."""
     rng = np.random.default_rng(0)
@@ -166,7 +195,8 @@ def run(json_output: bool = False, runs: int = 200, warmup: int = 30) -> dict[st
         warmup: untimed calls before timing.
 
     Returns:
-        ``{"machine": ..., "models": [rows], "perception": {...}, "targets": {...}}``.
+        ``{"machine": ..., "models": [rows], "perception": {...}, "pretrained_exports": [rows],
+        "targets": {...}}``.
     """
     import cv2
 
@@ -191,17 +221,21 @@ def run(json_output: bool = False, runs: int = 200, warmup: int = 30) -> dict[st
                         {"model": f"res_attn_lite pruned {PRUNE_RATIO}", "resolution": f"{width}x{height}"}
                         | measure_policy(pruned, height, width, workdir, runs, warmup)
                     )
+        shipped = load_agent("pretrained")
+        exports = measure_exports(shipped.policy, workdir, runs, warmup, value_scale=shipped.value_scale)
     perception = {f"{w}x{h}": measure_perception(h, w, runs, warmup) for h, w in RESOLUTIONS}
     deploy = next(r for r in rows if r["model"].startswith("res_attn_lite pruned") and r["resolution"] == "64x64")
     results = {
         "machine": machine_info(),
         "models": rows,
         "perception": perception,
+        "pretrained_exports": exports,
         "targets": {
             "pruned_lite_ort_median_ms": deploy["ort"]["median_ms"],
             "pruned_lite_weight_mb": deploy["weight_mb"],
             "latency_ok": deploy["ort"]["median_ms"] <= LATENCY_TARGET_MS,
             "weight_ok": deploy["weight_mb"] <= WEIGHT_TARGET_MB,
+            "pretrained_default_onnx_mb": next(r for r in exports if r["weights"] == DEFAULT_WEIGHTS)["onnx_file_mb"],
         },
     }
     if not json_output:
@@ -255,14 +289,23 @@ def to_markdown(results: dict[str, Any]) -> str:
     for res, figures in results["perception"].items():
         for label, t in figures.items():
             lines.append(f"| {label.replace('_', ' + ')} | {res} | {t['median_ms']:.3f} | {t['p95_ms']:.3f} |")
+    lines += ["", "| pretrained policy, `visnav export --weights` | ONNX file (MB) | ORT median / p95 (ms) |",
+              "|---|---:|---:|"]
+    for r in results["pretrained_exports"]:
+        default = " (default)" if r["weights"] == DEFAULT_WEIGHTS else ""
+        lines.append(f"| {r['weights']}{default} | {r['onnx_file_mb']:.3f} "
+                     f"| {r['ort']['median_ms']:.3f} / {r['ort']['p95_ms']:.3f} |")
     t = results["targets"]
     latency_verdict = "met" if t["latency_ok"] else "MISSED"
     weight_verdict = "met" if t["weight_ok"] else "MISSED"
+    export_verdict = "met" if t["pretrained_default_onnx_mb"] <= WEIGHT_TARGET_MB else "MISSED"
     lines += [
         "",
         f"Deployable policy (res_attn_lite pruned {PRUNE_RATIO}, 64x64): ORT {t['pruned_lite_ort_median_ms']:.3f} ms "
         f"(target ≤ {LATENCY_TARGET_MS} ms: {latency_verdict}), "
-        f"{t['pruned_lite_weight_mb']:.3f} MB (target ≤ {WEIGHT_TARGET_MB} MB: {weight_verdict}).",
+        f"{t['pruned_lite_weight_mb']:.3f} MB (target ≤ {WEIGHT_TARGET_MB} MB: {weight_verdict}); "
+        f"the pretrained policy's default export: {t['pretrained_default_onnx_mb']:.3f} MB "
+        f"(target ≤ {WEIGHT_TARGET_MB} MB: {export_verdict}).",
     ]
     return "\n".join(lines)
 

@@ -51,7 +51,8 @@ def export_onnx(
     The graph inputs are the policy's observation keys in space order — for visnav ``rgb``
     float32 (B,3,H,W), ``depth`` float32 (B,1,H,W), ``state`` float32 (B,8), plus ``flow`` /
     history keys when the policy was built with them — and the outputs are ``logits`` (B, n) and
-    ``value`` (B,). Inputs are the *preprocessed* tensors: preprocessing stays in OpenCV.
+    ``value`` (B,). Inputs are the *preprocessed* tensors: preprocessing stays in OpenCV. The file
+    holds no per-node debug metadata (the exporter's stack traces, with the exporting machine's paths).
 
     Args:
         policy: the (possibly pruned) policy; exported in eval mode, on CPU.
