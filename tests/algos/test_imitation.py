@@ -172,14 +172,16 @@ def test_warm_start_options_are_checked(key, value):
 @pytest.mark.slow
 def test_warm_start_fits_the_planners_soft_targets(tmp_path):
     # Guards that the warm start teaches the actor: the learner drives every decision and the planner only
-    # labels. The cross-entropy has a floor at the targets' own entropy (near-ties on curves keep it ~1.6), so
-    # the test reads the KL divergence to the targets: an untrained actor starts at 0.7-1.6 (seeds 2-4 here),
-    # after 6,000 steps it stays below 0.3 on the learner's own states.
+    # labels. The measure is the cross-entropy to the soft targets against ln 6, the cross-entropy of a policy
+    # that knows nothing (uniform): it is the targets' entropy plus the KL divergence, and the targets' entropy
+    # is the same for every learner on the same states. An untrained actor's start is not a reference: its KL
+    # ranges from 0.2 to 2.4 nats with the seed (seeds 1-8, 2026-12-19), so "the loss fell" passed or failed by
+    # seed. After 6,000 steps every seed tried ends at 1.67-1.69 (uniform: 1.79).
     out = tmp_path / "run"
     train("improved-reinforce", out, env_id="VisNav-Curve-v0", env_kwargs=FAST_ENV, total_steps=6_000,
           num_envs=8, learning_rate=1e-3, reward_scale=0.01, imitation_steps=6_000, imitation_batch_size=64,
           epsilon_start=0.0, epsilon_end=0.0, eval_every=0, eval_episodes=4, seed=2, progress=False,
           checkpoint_every=0, log_every=40)
-    kl = [v for _, v in metric(out, "losses/imitation_kl")]
-    assert len(kl) >= 6_000 // 40  # every update of the run imitated
-    assert np.mean(kl[-10:]) < min(0.45, 0.6 * kl[0])
+    cross_entropy = [v for _, v in metric(out, "losses/imitation_loss")]
+    assert len(cross_entropy) >= 6_000 // 40  # every update of the run imitated
+    assert np.mean(cross_entropy[-10:]) < np.log(6) - 0.05
