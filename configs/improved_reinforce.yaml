@@ -17,6 +17,11 @@ vectorization: auto
 # Image encoder (``paper_cnn``, ``res_attn``, ``res_attn_lite``, ``transformer``); vector observations always
 # use the MLP encoder.
 encoder: paper_cnn
+# Observation keys fed to the image encoder (``obs`` for an env whose observation is a bare Box); every other
+# key is flattened into the vector beside it. ``null``: a 3-D Box (or a 2-D uint8 Box) with both sides of at
+# least 8 pixels is an image, anything else (1-D, float 2-D tables, small grids) a vector; ``[]`` feeds
+# everything to the MLP encoder.
+image_keys: null
 # ``torch.set_num_threads``. 1 by default: on the 2-core reference machine, 2 threads are ~1.3× faster when the
 # machine is otherwise idle but up to 50× slower when another process competes for the cores (OpenMP threads
 # spin-waiting on a descheduled peer); 1 thread never falls off that cliff.
