@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
 
 from visnav.models import build_policy, visnav_observation_space
 from visnav.models.layers import Bottleneck
-from visnav.models.pruning import count_params, finetune_distill, prune_policy
+from visnav.models.pruning import count_params, example_inputs, finetune_distill, prune_policy
 
 
 def make_policy(encoder: str = "res_attn_lite", seed: int = 0):
@@ -107,3 +108,14 @@ def test_pruned_weights_load_into_a_fresh_policy(tmp_path):
     with torch.no_grad():
         for a, b in zip(fresh(obs), pruned(obs), strict=True):
             torch.testing.assert_close(a, b)
+
+
+def test_example_inputs_have_the_observation_spaces_shapes():
+    # The exported ONNX graph takes these shapes: a float table stays (5, 5), not its flattened 25.
+    space = spaces.Dict({"camera": spaces.Box(0, 255, (16, 16, 3), np.uint8),
+                         "vehicles": spaces.Box(-1, 1, (5, 5), np.float32),
+                         "speed": spaces.Box(0, 1, (1,), np.float32)})
+    policy = build_policy(space, spaces.Discrete(2), encoder="paper_cnn")
+    inputs = example_inputs(policy, batch=3)
+    assert [tuple(t.shape) for t in inputs] == [(3, 16, 16, 3), (3, 1), (3, 5, 5)]  # layout order: camera, speed, ...
+    assert policy(dict(zip(policy.layout.keys, inputs, strict=True)))[0].shape == (3, 2)

@@ -83,25 +83,9 @@ def trunk_width(policy: ActorCritic) -> int | None:
 
 
 def example_inputs(policy: ActorCritic, batch: int = 1) -> tuple[torch.Tensor, ...]:
-    """Random inputs in [0, 1] matching the policy's observation layout, in layout-key order."""
-    layout = policy.layout
-    shapes: dict[str, tuple[int, ...]] = {}
-    for entry in layout.images:
-        h, w = layout.image_hw
-        shapes[entry.key] = (h, w, entry.channels) if entry.channels_last else (entry.channels, h, w)
+    """Random inputs in [0, 1] of the observation space's shapes (a batch axis first), in layout-key order."""
     first = next(iter(policy.parameters()))
-    tensors = []
-    for key in layout.keys:
-        if key in shapes:
-            tensors.append(torch.rand(batch, *shapes[key], device=first.device))
-        else:
-            tensors.append(torch.rand(batch, _vector_width(policy, key), device=first.device))
-    return tuple(tensors)
-
-
-def _vector_width(policy: ActorCritic, key: str) -> int:
-    layout = policy.layout
-    return layout.vector_sizes[layout.vector_keys.index(key)]
+    return tuple(torch.rand(batch, *shape, device=first.device) for shape in policy.layout.shapes)
 
 
 def prune_policy(
