@@ -134,7 +134,7 @@ class NavCore:
         self.episode_lengths = np.zeros(n, dtype=np.int64)
         self._assemble = ObservationAssembler(cfg, n)
         self._sensor_rngs = [sensor_rng(i) for i in range(n)]
-        self._all = np.arange(n)
+        self._all_list = list(range(n))
         self._noise_on = cfg.noise.enabled
         self._track = track
         self._trail: list[tuple[float, float]] = []
@@ -194,13 +194,12 @@ class NavCore:
                 ``None``.
         """
         if sel is None:
-            sel = self._all
             rgb = self.sim.rgb.copy()  # copies, which the sensors then change in place
             depth = self.sim.depth.copy()
         else:
             rgb = self.sim.rgb[sel]  # fancy indexing copies too
             depth = self.sim.depth[sel]
-        for k, i in enumerate(sel.tolist()):
+        for k, i in enumerate(self._all_list if sel is None else sel.tolist()):
             self._sense(i, rgb[k], depth[k])
             if i == 0:
                 self._camera = rgb[k]

@@ -42,19 +42,24 @@ class ObservationAssembler:
         self.keys = cfg.observation_keys
         self._flow = FlowFeatures.for_config(cfg, n)
 
-    def __call__(self, sim: BatchSimulator, sel: np.ndarray, rgb: np.ndarray, depth: np.ndarray,
+    def __call__(self, sim: BatchSimulator, sel: np.ndarray | None, rgb: np.ndarray, depth: np.ndarray,
                  start: bool) -> dict[str, np.ndarray]:
         """Observations of instances ``sel``.
 
         Args:
             sim: the simulator the instances live in (state, route, objects are read from it).
-            sel: instance indices.
+            sel: instance indices; ``None`` = all, in order.
             rgb: their sensed colour frames (len(sel), 3, H, W).
             depth: their sensed depth frames (len(sel), 1, H, W).
             start: their episodes just began (the flow restarts); otherwise every instance has
                 stepped and ``sel`` covers all of them.
         """
-        obs = {"rgb": rgb, "depth": depth, "state": sim.state[sel]}  # fancy indexing copies
+        if sel is None:
+            state = sim.state.copy()
+            sel = np.arange(sim.n)
+        else:
+            state = sim.state[sel]  # fancy indexing copies
+        obs = {"rgb": rgb, "depth": depth, "state": state}
         if "route" in self.keys:
             obs["route"] = route_points(sim, sel)
         if "objects" in self.keys:
