@@ -135,6 +135,7 @@ class NavCore:
         self._assemble = ObservationAssembler(cfg, n)
         self._sensor_rngs = [sensor_rng(i) for i in range(n)]
         self._all_list = list(range(n))
+        self._raining = [False] * n  # whether each instance's current weather has precipitation
         self._noise_on = cfg.noise.enabled
         self._track = track
         self._trail: list[tuple[float, float]] = []
@@ -147,6 +148,7 @@ class NavCore:
     def start(self, i: int, instance: Instance) -> None:
         """Begin an episode of slot ``i`` on ``instance``: its world and conditions, the robot at the start."""
         self.instances[i] = instance
+        self._raining[i] = instance.weather.precipitation > 0.0
         self.sim.set_conditions(i, instance.weather, instance.lighting)
         self.sim.load_world(i, instance.world)
         self.sim.reset_instance(i)
@@ -200,7 +202,8 @@ class NavCore:
             rgb = self.sim.rgb[sel]  # fancy indexing copies too
             depth = self.sim.depth[sel]
         for k, i in enumerate(self._all_list if sel is None else sel.tolist()):
-            self._sense(i, rgb[k], depth[k])
+            if self._noise_on or self._raining[i]:
+                self._sense(i, rgb[k], depth[k])
             if i == 0:
                 self._camera = rgb[k]
         return self._assemble(self.sim, sel, rgb, depth, start)
@@ -211,7 +214,7 @@ class NavCore:
         rng = self._sensor_rngs[i]
         depth_range = self.cfg.camera.depth_range
         precipitation = self.instances[i].weather.precipitation
-        if precipitation > 0.0 and not self.sim.under_roof(i):
+        if self._raining[i] and not self.sim.under_roof(i):
             apply_rain(rgb, depth, precipitation, rng, depth_range, out_rgb=rgb, out_depth=depth)
         if self._noise_on:
             rgb[...], depth[...] = apply_noise(rgb, depth, self.cfg.noise, rng, depth_range)

@@ -40,6 +40,7 @@ class ObservationAssembler:
 
     def __init__(self, cfg: EnvConfig, n: int) -> None:
         self.keys = cfg.observation_keys
+        self._all = np.arange(n)
         self._flow = FlowFeatures.for_config(cfg, n)
 
     def __call__(self, sim: BatchSimulator, sel: np.ndarray | None, rgb: np.ndarray, depth: np.ndarray,
@@ -56,7 +57,7 @@ class ObservationAssembler:
         """
         if sel is None:
             state = sim.state.copy()
-            sel = np.arange(sim.n)
+            sel = self._all
         else:
             state = sim.state[sel]  # fancy indexing copies
         obs = {"rgb": rgb, "depth": depth, "state": state}
