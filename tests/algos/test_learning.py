@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from tests.algos.conftest import FAST_ENV, metric
@@ -15,14 +16,18 @@ pytestmark = pytest.mark.slow
 #: step budget of the straight-road learning test (stated in docs/training.md)
 STRAIGHT_BUDGET = 40_000
 STRAIGHT = dict(env_id="VisNav-Straight-v0", env_kwargs=FAST_ENV, total_steps=STRAIGHT_BUDGET, num_envs=16,
-                learning_rate=5e-4, reward_scale=0.01, eval_every=20_000, eval_episodes=32, seed=1,
+                learning_rate=5e-4, reward_scale=0.01, eval_every=20_000, eval_episodes=32,
                 torch_threads=1, progress=False, checkpoint_every=0)
+#: the straight-road claim is the median over these training seeds: 8 of the 9 seeds tried (1-9, 2026-12-19)
+#: reach 94-100 %, seed 4 stays at 6 %, so one seed alone passes or fails by luck (or by a CPU's rounding)
+STRAIGHT_SEEDS = (1, 2, 3)
 
 
-def test_untrained_policy_fails_the_straight_road():
+@pytest.mark.parametrize("seed", STRAIGHT_SEEDS)
+def test_untrained_policy_fails_the_straight_road(seed):
     # The learning test below would prove nothing if the initial greedy policy already drove straight
     # (seed 0's does: its arg-max action happens to be "straight").
-    seed_everything(STRAIGHT["seed"])
+    seed_everything(seed)
     env = make_vector_env("VisNav-Straight-v0", 1, FAST_ENV)
     policy = make_policy(env.single_observation_space, env.single_action_space, "paper_cnn")
     evaluator = Evaluator("VisNav-Straight-v0", FAST_ENV, 32, 1_000_000)
@@ -30,13 +35,18 @@ def test_untrained_policy_fails_the_straight_road():
 
 
 def test_improved_reinforce_learns_straight_road(tmp_path):
-    result = train("improved-reinforce", tmp_path / "run", **STRAIGHT)
-    assert result["step"] >= STRAIGHT_BUDGET
-    assert result["eval"]["success_rate"] >= 90.0  # in %, as every visnav rate
-    train_success = metric(tmp_path / "run", "charts/success_rate")
-    assert train_success[0][1] < 50.0 < train_success[-1][1]  # it learned during the run (in %)
-    sps = metric(tmp_path / "run", "charts/SPS")
-    assert sps and all(v > 0 for _, v in sps)
+    finals, learned = [], []
+    for seed in STRAIGHT_SEEDS:
+        out = tmp_path / f"seed{seed}"
+        result = train("improved-reinforce", out, **STRAIGHT, seed=seed)
+        assert result["step"] >= STRAIGHT_BUDGET
+        finals.append(result["eval"]["success_rate"])  # in %, as every visnav rate
+        train_success = metric(out, "charts/success_rate")
+        learned.append(train_success[0][1] < 50.0 < train_success[-1][1])  # it learned during the run
+        sps = metric(out, "charts/SPS")
+        assert sps and all(v > 0 for _, v in sps)
+    assert np.median(finals) >= 90.0, finals
+    assert sum(learned) >= 2, finals
 
 
 def test_improved_reinforce_trains_cartpole(tmp_path):
