@@ -162,4 +162,3 @@ class WorldBatch:
         """Put moving agents of slot ``i`` back to their start state."""
         self.obstacles[i] = self.obstacles_init[i]
         self.dynamics[i] = self.dynamics_init[i]
-
