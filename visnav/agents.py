@@ -10,10 +10,10 @@ import torch
 from gymnasium import spaces
 from stable_baselines3 import DDPG, DQN, PPO, SAC
 
-from visnav.algos.checkpoint import CheckpointError, load_checkpoint, module_state
+from visnav.algos.checkpoint import CheckpointError, load_checkpoint, module_state, require_config
 from visnav.algos.envs import as_dict_obs, make_vector_env
 from visnav.algos.sb3_base import policy_name, sb3_observation_space
-from visnav.algos.torch_base import load_policy, obs_tensor
+from visnav.algos.torch_base import obs_tensor, policy_from_checkpoint
 from visnav.config import ConfigError
 from visnav.envs.decision import DecisionRule
 from visnav.models.obs_layout import ObservationLayout
@@ -248,7 +248,7 @@ def _sb3_policy_class(algo: str):
     return {"ppo": PPO, "transformer-ppo": PPO, "sac": SAC, "ddpg": DDPG, "dqn": DQN}[algo]
 
 
-def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any]) -> SB3Agent:
+def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any], where: str | Path = "") -> SB3Agent:
     """Rebuilds the policy of an SB3 checkpoint (as written by :func:`visnav.algos.sb3_base.save_model`).
 
     The policy network is rebuilt from the run's config exactly as ``train_sb3`` builds it (same
@@ -256,11 +256,17 @@ def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any]) -> SB3Agent:
     images transposed as SB3 does) and its state dict is loaded; optimizers and replay buffers are not
     needed to act.
 
+    Args:
+        tensors: the checkpoint's tensors.
+        meta: its sidecar.
+        where: the checkpoint's path, for messages.
+
     Raises:
-        visnav.algos.checkpoint.CheckpointError: the tensors do not fit the rebuilt policy.
+        visnav.algos.checkpoint.CheckpointError: the config lacks what the policy is built from, or the
+            tensors do not fit the rebuilt policy.
     """
 
-    algo, cfg = meta["algo"], meta["config"]
+    algo, cfg = meta["algo"], require_config(meta, where, ("env_id", "encoder"))
     env = make_vector_env(cfg["env_id"], 1, cfg.get("env_kwargs") or {}, cfg.get("vectorization", "auto"))
     obs_space, act_space = env.single_observation_space, env.single_action_space
     env.close()
@@ -281,8 +287,13 @@ def load_sb3_agent(tensors: dict[str, Any], meta: dict[str, Any]) -> SB3Agent:
     return SB3Agent(policy, algo, dict(cfg.get("env_kwargs") or {}), meta, obs_space)
 
 
-def load_agent(path: str | Path, decision: DecisionRule | None = None) -> PolicyAgent | SB3Agent:
+def load_agent(path: str | Path, decision: DecisionRule | None = None, *,
+               trust_env_module: bool = False) -> PolicyAgent | SB3Agent:
     """Load a trained agent from a checkpoint file or run folder.
+
+    The checkpoint is data: loading it runs no code of its author's. Its config's ``env_id`` is looked
+    up among the registered envs; an ``env_id`` ``module:EnvId`` with a module outside visnav is refused
+    unless ``trust_env_module`` allows importing (running) that module.
 
     Args:
         path: a checkpoint (``.safetensors`` or its ``.json`` sidecar), a ``checkpoints/`` folder or
@@ -292,20 +303,25 @@ def load_agent(path: str | Path, decision: DecisionRule | None = None) -> Policy
             policy shipped with visnav (:mod:`visnav.pretrained`).
         decision: decision rule of an actor-critic policy (improved-reinforce / reinforce); ``None`` = the
             one its run was configured with. SB3 agents keep their own (``ConfigError`` if one is given).
+        trust_env_module: import the module of a ``module:EnvId`` env the checkpoint names (only for a
+            checkpoint whose origin you trust).
 
     Raises:
-        visnav.algos.checkpoint.CheckpointError: missing, truncated or corrupt checkpoint.
+        visnav.algos.checkpoint.CheckpointError: missing, truncated, corrupt, edited or incomplete checkpoint;
+            an env module it names that is not trusted.
         visnav.config.ConfigError: a ``decision`` for an SB3 checkpoint.
     """
 
     p = resolve(path)
     if p.is_dir() and (p / "checkpoints").is_dir():
         p = p / "checkpoints"
-    tensors, meta = load_checkpoint(p)
-    if meta.get("algo") in SB3_ALGOS:
+    tensors, meta = load_checkpoint(p, trust_env_module)
+    algo = meta.get("algo")
+    if algo in SB3_ALGOS:
         if decision is not None:
-            raise ConfigError(f"a decision rule applies to improved-reinforce / reinforce policies, not {meta['algo']}")
-        return load_sb3_agent(tensors, meta)
-    policy, meta = load_policy(p)
-    cfg = meta["config"]
-    return PolicyAgent(policy, dict(cfg.get("env_kwargs") or {}), meta, decision)
+            raise ConfigError(f"a decision rule applies to improved-reinforce / reinforce policies, not {algo}")
+        return load_sb3_agent(tensors, meta, p)
+    if algo not in ("improved-reinforce", "reinforce"):
+        raise CheckpointError(f"checkpoint {p} is not an agent's: algo {algo!r} is not a visnav train algorithm")
+    policy = policy_from_checkpoint(tensors, meta, p)
+    return PolicyAgent(policy, dict(meta["config"].get("env_kwargs") or {}), meta, decision)

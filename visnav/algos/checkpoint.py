@@ -5,9 +5,15 @@ A checkpoint ``step_000012345`` is two files in the run's ``checkpoints/`` folde
 ``step_000012345.json`` (step, config, optimizer hyperparameters, NumPy/Python RNG states, the
 SHA-256 and size of the tensor file). Each is written to a temporary file, flushed and renamed
 with ``os.replace``, the JSON last, so a crash leaves either a complete checkpoint or none: a
-checkpoint counts only once its JSON exists. Loading never unpickles anything and checks the
-tensor file against the recorded hash, so a truncated or corrupt file raises
-:class:`CheckpointError` with a one-line message.
+checkpoint counts only once its JSON exists.
+
+Loading never unpickles anything and verifies both files: the tensor file against the size and
+SHA-256 in the sidecar, and the sidecar against the SHA-256 of its content that the tensor file's
+safetensors header carries (format ``visnav-checkpoint/2``; the sidecar of a ``/1`` checkpoint,
+written before, is checked for its shape only). A checkpoint is both files; a missing, truncated,
+corrupt or edited one raises :class:`CheckpointError` with a one-line message. A checkpoint whose
+config names an env ``module:EnvId`` of a module outside visnav is refused unless the caller trusts
+it (``trust_env_module``): building its env would import, that is run, that module.
 """
 
 from __future__ import annotations
@@ -27,8 +33,14 @@ from safetensors.torch import save as st_save
 
 from visnav.util import atomic_write_bytes
 
-FORMAT = "visnav-checkpoint/1"
+FORMAT = "visnav-checkpoint/2"
+LEGACY_FORMATS = ("visnav-checkpoint/1",)
+"""Formats read without the sidecar hash (the shipped pretrained policy and runs trained before it)."""
 _NAME = re.compile(r"^step_(\d+)\.json$")
+# temporary files of atomic_write_bytes (".NAME.RANDOM.tmp") a killed writer leaves behind
+_TEMPORARY = re.compile(r"^\.step_\d+\.(json|safetensors)\..+\.tmp$")
+_SIDECAR_HASH = "visnav_sidecar_sha256"  # key of the safetensors header metadata
+_TENSOR_KEYS = ("tensors_file", "tensors_bytes", "tensors_sha256")
 
 
 class CheckpointError(ValueError):
@@ -51,17 +63,46 @@ def save_checkpoint(directory: str | Path, step: int, tensors: dict[str, torch.T
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    blob = st_save({k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()})
+    clash = sorted(set(meta) & {"format", "step", *_TENSOR_KEYS})
+    if clash:
+        raise ValueError(f"meta keys {clash} are the checkpoint's own")
+    # normalised through JSON first, so that the hash covers exactly what a reader parses back
+    core = json.loads(json.dumps({"format": FORMAT, "step": int(step), **meta}, default=_json_default))
+    blob = st_save({k: v.detach().cpu().contiguous().clone() for k, v in tensors.items()},
+                   metadata={_SIDECAR_HASH: _sidecar_digest(core)})
     stem = f"step_{step:09d}"
     tensor_path = directory / f"{stem}.safetensors"
     atomic_write_bytes(tensor_path, blob)
-    sidecar = {"format": FORMAT, "step": int(step), "tensors_file": tensor_path.name,
-               "tensors_bytes": len(blob), "tensors_sha256": hashlib.sha256(blob).hexdigest(), **meta}
-    atomic_write_bytes(directory / f"{stem}.json", json.dumps(sidecar, indent=1, default=_json_default).encode())
+    sidecar = {**core, "tensors_file": tensor_path.name, "tensors_bytes": len(blob),
+               "tensors_sha256": hashlib.sha256(blob).hexdigest()}
+    atomic_write_bytes(directory / f"{stem}.json", json.dumps(sidecar, indent=1).encode())
     for old in list_checkpoints(directory)[:-keep]:
         for suffix in (".json", ".safetensors"):
             old.with_suffix(suffix).unlink(missing_ok=True)
     return tensor_path
+
+
+def _sidecar_digest(sidecar: dict[str, Any]) -> str:
+    """SHA-256 of a sidecar's content without the tensor file's fields, in a canonical JSON form."""
+    core = {k: v for k, v in sidecar.items() if k not in _TENSOR_KEYS}
+    return hashlib.sha256(json.dumps(core, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def remove_stale_temporaries(directory: str | Path) -> list[Path]:
+    """Deletes the temporary files of checkpoint writes that never finished (a writer killed mid-way).
+
+    Only call it while no other process writes checkpoints into ``directory`` (one run per folder).
+
+    Returns:
+        The files removed.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    stale = [p for p in directory.iterdir() if _TEMPORARY.match(p.name) and p.is_file()]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
 
 
 def _json_default(obj: Any) -> Any:
@@ -87,18 +128,22 @@ def latest_checkpoint(directory: str | Path) -> Path | None:
     return found[-1] if found else None
 
 
-def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+def load_checkpoint(path: str | Path,
+                    trust_env_module: bool = False) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """Reads and verifies a checkpoint.
 
     Args:
         path: the ``.json`` or ``.safetensors`` file of a checkpoint, a ``checkpoints/`` folder or a run
             folder (then its newest checkpoint).
+        trust_env_module: accept a config whose ``env_id`` is ``module:EnvId`` with a module outside
+            visnav (whoever then builds the env imports that module, running its code).
 
     Returns:
         ``(tensors, meta)``.
 
     Raises:
-        CheckpointError: missing, truncated or corrupt files (one line).
+        CheckpointError: not a checkpoint; missing, truncated, corrupt or edited files; an untrusted env
+            module (one line).
     """
     path = Path(path)
     if path.is_dir():
@@ -107,34 +152,103 @@ def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str
         if found is None:
             raise CheckpointError(f"no checkpoint in {path}")
         path = found
+    if path.suffix not in (".json", ".safetensors"):
+        raise CheckpointError(f"{path} is not a checkpoint: expected a step_*.json sidecar, its .safetensors file "
+                              "or a run folder")
     if not path.exists():
         raise CheckpointError(f"checkpoint not found: {path}")
     json_path = path.with_suffix(".json")
-    if path.suffix == ".safetensors" and not json_path.exists():
-        return _read_tensors(path, None), {}
+    if not json_path.exists():
+        raise CheckpointError(f"checkpoint {path} has no sidecar {json_path.name} (a checkpoint is both files: the "
+                              "sidecar holds its config and the tensor file's hash)")
     try:
         meta = json.loads(json_path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CheckpointError(f"checkpoint {json_path} is corrupt or truncated (bad JSON: {exc})") from exc
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+    _check_sidecar(json_path, meta)
+    tensor_path = json_path.with_name(meta["tensors_file"])
+    blob = _read_verified(tensor_path, meta)
+    if meta["format"] == FORMAT and _header_metadata(tensor_path, blob).get(_SIDECAR_HASH) != _sidecar_digest(meta):
+        raise CheckpointError(f"checkpoint {json_path} was changed after it was written (its content does not match "
+                              f"the hash in {tensor_path.name})")
+    check_env_module(meta, json_path, trust_env_module)
+    try:
+        return st_load(blob), meta
+    except (SafetensorError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"checkpoint {tensor_path} is corrupt or truncated ({str(exc).splitlines()[0]})") from exc
+
+
+def _check_sidecar(json_path: Path, meta: Any) -> None:
+    """The sidecar's own fields exist and have their types (a half-written or edited one fails here)."""
+    if not isinstance(meta, dict) or (meta.get("format") != FORMAT and meta.get("format") not in LEGACY_FORMATS):
         raise CheckpointError(f"{json_path} is not a visnav checkpoint")
-    return _read_tensors(json_path.with_name(meta["tensors_file"]), meta), meta
+    for key, kind in (("step", int), ("tensors_file", str), ("tensors_bytes", int), ("tensors_sha256", str)):
+        if not isinstance(meta.get(key), kind) or isinstance(meta.get(key), bool):
+            raise CheckpointError(f"checkpoint {json_path} is corrupt: {key!r} is missing or not a {kind.__name__}")
+    name = meta["tensors_file"]
+    if Path(name).name != name or not name.endswith(".safetensors"):  # never a file elsewhere
+        raise CheckpointError(f"checkpoint {json_path} is corrupt: tensors_file {name!r} is not a file beside it")
+    if "config" in meta and not isinstance(meta["config"], dict):
+        raise CheckpointError(f"checkpoint {json_path} is corrupt: 'config' is not a mapping")
 
 
-def _read_tensors(path: Path, meta: dict[str, Any] | None) -> dict[str, torch.Tensor]:
+def _read_verified(path: Path, meta: dict[str, Any]) -> bytes:
     try:
         blob = path.read_bytes()
     except OSError as exc:
         raise CheckpointError(f"checkpoint {path} cannot be read: {exc.strerror}") from exc
-    if meta is not None:
-        if len(blob) != meta["tensors_bytes"]:
-            raise CheckpointError(f"checkpoint {path} is truncated ({len(blob)} of {meta['tensors_bytes']} bytes)")
-        if hashlib.sha256(blob).hexdigest() != meta["tensors_sha256"]:
-            raise CheckpointError(f"checkpoint {path} is corrupt (SHA-256 mismatch)")
+    if len(blob) != meta["tensors_bytes"]:
+        raise CheckpointError(f"checkpoint {path} is truncated ({len(blob)} of {meta['tensors_bytes']} bytes)")
+    if hashlib.sha256(blob).hexdigest() != meta["tensors_sha256"]:
+        raise CheckpointError(f"checkpoint {path} is corrupt (SHA-256 mismatch)")
+    return blob
+
+
+def _header_metadata(path: Path, blob: bytes) -> dict[str, Any]:
+    """The ``__metadata__`` of a safetensors file: an 8-byte little-endian header size, then a JSON header."""
     try:
-        return st_load(blob)
-    except (SafetensorError, ValueError, RuntimeError) as exc:
-        raise CheckpointError(f"checkpoint {path} is corrupt or truncated ({str(exc).splitlines()[0]})") from exc
+        size = int.from_bytes(blob[:8], "little")
+        header = json.loads(blob[8:8 + size])
+        return dict(header.get("__metadata__") or {})
+    except (ValueError, TypeError, AttributeError) as exc:
+        raise CheckpointError(f"checkpoint {path} is corrupt (unreadable safetensors header)") from exc
+
+
+def check_env_module(meta: dict[str, Any], where: str | Path, trust_env_module: bool = False) -> None:
+    """Refuses a checkpoint whose ``config.env_id`` would import a module outside visnav, unless trusted.
+
+    ``module:EnvId`` makes :func:`visnav.algos.envs.resolve_env_id` import ``module``; for a file that
+    came from elsewhere that is running its author's code, so only visnav's own modules pass by default.
+
+    Raises:
+        CheckpointError: ``env_id`` is not a string, or names a foreign module and ``trust_env_module`` is off.
+    """
+    config = meta.get("config")
+    if not isinstance(config, dict) or "env_id" not in config:
+        return
+    env_id = config["env_id"]
+    if not isinstance(env_id, str):
+        raise CheckpointError(f"checkpoint {where} is corrupt: config.env_id is not a string")
+    module = env_id.split(":", 1)[0] if ":" in env_id else None
+    if module is not None and module.split(".")[0] != "visnav" and not trust_env_module:
+        raise CheckpointError(f"checkpoint {where} names env {env_id!r}: building it would import module {module!r}, "
+                              "which runs its code; load with trust_env_module=True (CLI: --trust-env-module) "
+                              "only if you trust where the checkpoint came from")
+
+
+def require_config(meta: dict[str, Any], where: str | Path, keys: tuple[str, ...]) -> dict[str, Any]:
+    """The checkpoint's ``config`` mapping, checked to hold ``keys``.
+
+    Raises:
+        CheckpointError: no config, or one without some of ``keys`` (named).
+    """
+    config = meta.get("config")
+    if not isinstance(config, dict):
+        raise CheckpointError(f"checkpoint {where} has no config (not written by visnav train)")
+    missing = [k for k in keys if k not in config]
+    if missing:
+        raise CheckpointError(f"checkpoint {where} is incomplete: its config lacks {', '.join(missing)}")
+    return config
 
 
 # --- packing helpers -------------------------------------------------------------------------------

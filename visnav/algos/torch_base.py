@@ -17,6 +17,7 @@ from visnav.algos.checkpoint import (
     module_tensors,
     optimizer_from,
     optimizer_state,
+    require_config,
 )
 from visnav.algos.checkpoint import restore_rng as _restore_rng
 from visnav.algos.envs import as_dict_obs, make_vector_env
@@ -114,18 +115,33 @@ def unpack(restored: tuple[dict[str, torch.Tensor], dict], policy: torch.nn.Modu
     return meta
 
 
-def load_policy(path: str | Path) -> tuple[ActorCritic, dict]:
+def load_policy(path: str | Path, trust_env_module: bool = False) -> tuple[ActorCritic, dict]:
     """Rebuilds the trained policy of an ``improved-reinforce`` / ``reinforce`` checkpoint.
 
     Args:
         path: a checkpoint file or a run folder (its newest checkpoint).
+        trust_env_module: allow a config ``env_id`` ``module:EnvId`` outside visnav (importing it runs it),
+            see :func:`visnav.algos.checkpoint.load_checkpoint`.
 
     Returns:
         ``(policy, meta)``; ``meta["config"]`` is the run's config.
+
+    Raises:
+        CheckpointError: a missing, corrupt or incomplete checkpoint, an untrusted env module, or tensors
+            that do not fit the config.
     """
-    tensors, meta = load_checkpoint(path)
-    cfg = meta["config"]
-    env = make_vector_env(cfg["env_id"], 1, cfg["env_kwargs"], cfg.get("vectorization", "auto"))
+    tensors, meta = load_checkpoint(path, trust_env_module)
+    return policy_from_checkpoint(tensors, meta, path), meta
+
+
+def policy_from_checkpoint(tensors: dict[str, torch.Tensor], meta: dict, where: str | Path) -> ActorCritic:
+    """The policy of a loaded (verified) ``improved-reinforce`` / ``reinforce`` checkpoint, in eval mode.
+
+    Raises:
+        CheckpointError: the config lacks what the policy is built from, or the tensors do not fit it.
+    """
+    cfg = require_config(meta, where, ("env_id", "encoder"))
+    env = make_vector_env(cfg["env_id"], 1, cfg.get("env_kwargs") or {}, cfg.get("vectorization", "auto"))
     bounds = cfg.get("value_bounds")
     policy = make_policy(env.single_observation_space, env.single_action_space, cfg["encoder"],
                          image_keys=cfg.get("image_keys"), value_bounds=tuple(bounds) if bounds else None)
@@ -133,5 +149,5 @@ def load_policy(path: str | Path) -> tuple[ActorCritic, dict]:
     try:  # a pruned policy (visnav.deploy.compress) has narrower layers: resize, then load strictly
         load_pruned_state_dict(policy, module_state("policy", tensors))
     except (RuntimeError, TypeError, KeyError) as exc:
-        raise CheckpointError(f"checkpoint {path} does not fit its config: {str(exc).splitlines()[0]}") from exc
-    return policy.eval(), meta
+        raise CheckpointError(f"checkpoint {where} does not fit its config: {str(exc).splitlines()[0]}") from exc
+    return policy.eval()

@@ -51,7 +51,8 @@ def parse_assignments(items: list[str], flag: str = "--set") -> dict[str, Any]:
 
 def add_policy_source(parser: argparse.ArgumentParser, checkpoint_help: str,
                       planner: bool = False) -> argparse._MutuallyExclusiveGroup:
-    """The required ``--checkpoint PATH | --pretrained`` choice (and ``--planner`` when ``planner``).
+    """The required ``--checkpoint PATH | --pretrained`` choice (and ``--planner`` when ``planner``), and the
+    ``--trust-env-module`` opt-in that :func:`load_agent_arg` reads.
 
     Args:
         parser: the verb's parser.
@@ -64,6 +65,9 @@ def add_policy_source(parser: argparse.ArgumentParser, checkpoint_help: str,
                      help="the pretrained policy shipped with visnav (visnav/assets/pretrained, see its MODEL_CARD.md)")
     if planner:
         who.add_argument("--planner", action="store_true", help="the privileged classical planner")
+    parser.add_argument("--trust-env-module", action="store_true",
+                        help="let a checkpoint whose env is module:EnvId import that module (runs its code; refused "
+                             "without this flag: only visnav's own modules are imported when loading)")
     return who
 
 
@@ -84,6 +88,6 @@ def load_agent_arg(args: argparse.Namespace, decision: Any = None) -> Any:
     from visnav.algos.checkpoint import CheckpointError
 
     try:
-        return load_agent(policy_source(args), decision)
+        return load_agent(policy_source(args), decision, trust_env_module=args.trust_env_module)
     except (CheckpointError, ConfigError) as exc:
         raise CLIError(str(exc)) from exc
