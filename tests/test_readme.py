@@ -86,7 +86,9 @@ def test_the_python_example_runs_and_does_what_its_comments_say():
         frame0 = scope["frame0"]
         assert isinstance(frame0, np.ndarray) and frame0.ndim == 3 and frame0.shape[2] == 3  # one frame
         assert scope["env"].unwrapped.observation_space["rgb"].shape == (3, 64, 64)
+        assert 0 <= int(scope["action"]) < 6  # the pretrained agent acts on the env made from its env_kwargs
     finally:
+        scope["drive"].close()
         scope["vec"].close()
         scope["env"].close()
 
