@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib
 import json
 import random
+import shutil
 import textwrap
 from collections.abc import Mapping
 from pathlib import Path
@@ -27,12 +28,13 @@ import torch
 import yaml
 
 from visnav.algos import ALGORITHMS, available_algorithms
-from visnav.algos.checkpoint import latest_checkpoint
+from visnav.algos.checkpoint import CheckpointError, latest_checkpoint
 from visnav.algos.config import CommonConfig, field_docs
+from visnav.algos.envs import resolve_env_id
 from visnav.algos.run import Run
 from visnav.config import ConfigError, from_dict, load_yaml, to_dict
 from visnav.eval.runner import training_evaluator
-from visnav.util import versions
+from visnav.util import atomic_write_bytes, atomic_write_text, versions
 
 
 def config_class(algo: str) -> type[CommonConfig]:
@@ -86,8 +88,12 @@ def seed_everything(seed: int) -> None:
 
 
 def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | None = None, resume: bool = False,
-          **overrides: Any) -> dict[str, Any]:
+          resume_from: str | Path | None = None, **overrides: Any) -> dict[str, Any]:
     """Trains ``algo`` into the run folder ``out``.
+
+    A run that fails on its config or checkpoint (:class:`ConfigError`, :class:`CheckpointError`) before
+    writing its first checkpoint leaves ``out`` as it found it: a fresh run's folder and files are
+    removed, a resumed run's ``config.yaml`` keeps its old content.
 
     Args:
         algo: one of :func:`available_algorithms`.
@@ -95,6 +101,8 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
         config: a YAML file or a mapping of config fields.
         resume: continue from the newest checkpoint in ``out`` (the saved ``config.yaml`` is the base,
             ``config`` and ``overrides`` apply on top, e.g. a larger ``total_steps``).
+        resume_from: continue from this checkpoint of ``out`` (e.g. the newest valid one when the newest is
+            corrupt); implies ``resume``. See :class:`visnav.algos.run.Run`.
         **overrides: config fields (highest precedence).
 
     Returns:
@@ -102,9 +110,10 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
 
     Raises:
         ConfigError: bad config; a non-empty run folder without ``resume``.
-        CheckpointError: the checkpoint to resume from is truncated or corrupt.
+        CheckpointError: the checkpoint to resume from is truncated or corrupt (naming the newest valid one).
     """
     out = Path(out)
+    resume = resume or resume_from is not None
     layers: list[Mapping[str, Any] | None] = []
     saved = out / "config.yaml"
     if resume and saved.exists():
@@ -117,17 +126,67 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
     layers.append(load_yaml(config) if isinstance(config, (str, Path)) else config)
     layers.append(overrides)
     cfg = resolve_config(algo, *layers)
+    resolve_env_id(cfg.env_id)  # an unknown env fails before the run folder is touched
 
-    out.mkdir(parents=True, exist_ok=True)
-    saved.write_text(yaml.safe_dump({"algo": algo, **to_dict(cfg)}, sort_keys=False))
-    (out / "versions.json").write_text(json.dumps({**versions(), "seed": cfg.seed}, indent=2))
-    seed_everything(cfg.seed)
-    run = Run(algo, cfg, out, resume=resume, evaluator=training_evaluator(cfg))
+    before = _Before(out)
+    run: Run | None = None
+    bad_input = False
     try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name in _RUN_FILES:  # temporaries of an earlier process killed while writing them
+            for stale in out.glob(f".{name}.*.tmp"):
+                stale.unlink(missing_ok=True)
+        run = Run(algo, cfg, out, resume=resume, evaluator=training_evaluator(cfg), resume_from=resume_from)
+        atomic_write_text(saved, yaml.safe_dump({"algo": algo, **to_dict(cfg)}, sort_keys=False))
+        atomic_write_text(out / "versions.json", json.dumps({**versions(), "seed": cfg.seed}, indent=2))
+        seed_everything(cfg.seed)
         result = importlib.import_module(ALGORITHMS[algo]).train(cfg, run)
+    except (ConfigError, CheckpointError):
+        bad_input = True
+        raise
     finally:
-        run.close()
+        if run is not None:
+            run.close()
+        if bad_input and (run is None or not run.saved):
+            before.restore()
     summary = {"algo": algo, "out": str(out), "resumed_from": run.start_step if run.restored else None,
                **(result or {})}
-    (out / "result.json").write_text(json.dumps(summary, indent=2, default=float))
+    atomic_write_text(out / "result.json", json.dumps(summary, indent=2, default=float))
     return summary
+
+
+_RUN_FILES = ("config.yaml", "versions.json", "result.json", "metrics.csv")
+
+
+class _Before:
+    """What a run folder held before a run started, to put back when the run fails on its input."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+        self.existed = out.is_dir()
+        self.names = {p.name for p in out.iterdir()} if self.existed else set()
+        self.tb = {p.name for p in (out / "tb").iterdir()} if (out / "tb").is_dir() else set()
+        config = out / "config.yaml"
+        self.config = config.read_bytes() if config.is_file() else None
+
+    def restore(self) -> None:
+        """Removes what the run added (the whole folder if it made it) and puts the old ``config.yaml`` back."""
+        if not self.existed:
+            shutil.rmtree(self.out, ignore_errors=True)
+            return
+        if (self.out / "tb").is_dir():
+            for path in (self.out / "tb").iterdir():
+                if path.name not in self.tb:
+                    _remove(path)
+        for path in self.out.iterdir():
+            if path.name not in self.names:
+                _remove(path)
+        if self.config is not None:
+            atomic_write_bytes(self.out / "config.yaml", self.config)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)

@@ -4,17 +4,24 @@ Metric names follow CleanRL: ``charts/SPS``, ``charts/episodic_return``, ``chart
 ``charts/success_rate`` (training episodes), ``eval/success_rate``, ``eval/episodic_return`` (greedy,
 held-out seeds), ``losses/...`` and ``charts/learning_rate``, ``charts/epsilon``.
 The CSV has one row per value (``step, wall_time, name, value``), so columns never change and a
-resumed run appends to the same file.
+resumed run appends to the same file. A metric has at most one row per step (a second value at the
+same step is dropped), and a run that starts at step ``S`` first removes the rows after ``S``: they
+were written by a segment that was killed before its next checkpoint, and are trained again.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
 import time
 from pathlib import Path
 
 from tqdm import tqdm
+
+from visnav.util import atomic_write_text
+
+_HEADER = ["step", "wall_time", "name", "value"]
 
 
 class RunLogger:
@@ -23,7 +30,7 @@ class RunLogger:
     Args:
         out: the run folder (``tb/`` and ``metrics.csv`` are created in it).
         total_steps: env steps of the whole run (for the progress bar).
-        start_step: env steps already done (resume).
+        start_step: env steps already done (resume): rows and TensorBoard events after it are dropped.
         progress: show a tqdm bar on stderr.
     """
 
@@ -31,13 +38,18 @@ class RunLogger:
         from torch.utils.tensorboard import SummaryWriter
 
         out = Path(out)
-        self.writer = SummaryWriter(str(out / "tb"))
+        tb = out / "tb"
+        # TensorBoard hides the events of an earlier writer at steps >= purge_step
+        self.writer = SummaryWriter(str(tb), purge_step=start_step + 1 if tb.is_dir() else None)
         path = out / "metrics.csv"
+        self._written: dict[str, int] = {}  # metric -> the last step it has a row for
+        if path.exists():
+            self._keep_until(path, start_step)
         new = not path.exists()
         self._csv_file = path.open("a", newline="")
         self._csv = csv.writer(self._csv_file)
         if new:
-            self._csv.writerow(["step", "wall_time", "name", "value"])
+            self._csv.writerow(_HEADER)
         self._bar_args = {"total": total_steps, "initial": start_step, "unit": "step", "dynamic_ncols": True,
                           "disable": not progress, "smoothing": 0.05}
         self._bar: tqdm | None = None  # created on the first progress() so that early errors print alone
@@ -47,8 +59,29 @@ class RunLogger:
         self._bar_step = start_step
         self.latest: dict[str, float] = {}
 
+    def _keep_until(self, path: Path, start_step: int) -> None:
+        """Rewrites ``metrics.csv`` (atomically) without the rows after ``start_step``."""
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))[1:]
+        kept = []
+        for row in rows:
+            try:
+                step = int(row[0])
+            except (IndexError, ValueError):  # a row cut by a kill mid-write
+                continue
+            if step <= start_step and len(row) == len(_HEADER):
+                kept.append(row)
+                self._written[row[2]] = max(step, self._written.get(row[2], step))
+        if len(kept) != len(rows):
+            text = io.StringIO()
+            csv.writer(text).writerows([_HEADER, *kept])
+            atomic_write_text(path, text.getvalue())
+
     def scalar(self, name: str, value: float, step: int) -> None:
-        """Records one value (TensorBoard + CSV)."""
+        """Records one value (TensorBoard + CSV); a metric's second value at the same step is dropped."""
+        if self._written.get(name) == step:
+            return
+        self._written[name] = step
         value = float(value)
         self.latest[name] = value
         self.writer.add_scalar(name, value, step)
@@ -93,6 +126,11 @@ class RunLogger:
             self._bar.set_postfix({k: (f"{v:.3g}" if math.isfinite(v) else v) for k, v in shown.items()}, refresh=False)
         self._csv_file.flush()
         return values
+
+    def flush(self) -> None:
+        """Writes what is buffered to ``metrics.csv`` and the TensorBoard events."""
+        self._csv_file.flush()
+        self.writer.flush()
 
     def close(self) -> None:
         """Flushes and closes the writers and the bar."""

@@ -11,6 +11,7 @@ and every other evaluation of its checkpoints share one loop and one figure.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,7 +21,14 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
-from visnav.algos.checkpoint import latest_checkpoint, load_checkpoint, rng_state, save_checkpoint
+from visnav.algos.checkpoint import (
+    CheckpointError,
+    list_checkpoints,
+    load_checkpoint,
+    remove_stale_temporaries,
+    rng_state,
+    save_checkpoint,
+)
 from visnav.algos.config import CommonConfig
 from visnav.algos.envs import eval_env_kwargs
 from visnav.algos.logger import RunLogger
@@ -65,8 +73,56 @@ class Every:
         return True
 
 
+ABANDONED = "abandoned"
+"""Folder in ``checkpoints/`` that receives the checkpoints newer than the one a run resumes from."""
+
+
+def resume_point(ckpt_dir: str | Path, resume_from: str | Path | None = None
+                 ) -> tuple[dict[str, torch.Tensor], dict[str, Any]] | None:
+    """The checkpoint a resumed run continues from: ``resume_from``, else the newest one; ``None`` if none.
+
+    The run's own checkpoints are trusted as its config is (their env module may be imported): resuming
+    is training, which builds that env anyway.
+
+    Args:
+        ckpt_dir: the run's ``checkpoints/`` folder.
+        resume_from: a checkpoint of this run (its path, or its file name in ``ckpt_dir``).
+
+    Raises:
+        CheckpointError: ``resume_from`` is not a valid checkpoint of this run; or the newest checkpoint is
+            not valid, naming the newest valid older one (to pass as ``resume_from``) if there is one.
+    """
+    ckpt_dir = Path(ckpt_dir)
+    if resume_from is not None:
+        path = Path(resume_from)
+        if not path.exists() and (ckpt_dir / path).exists():
+            path = ckpt_dir / path
+        if not path.exists() or path.resolve().parent != ckpt_dir.resolve():
+            raise CheckpointError(f"resume from {resume_from}: not a checkpoint in {ckpt_dir}")
+        return load_checkpoint(path, trust_env_module=True)
+    found = list_checkpoints(ckpt_dir)
+    if not found:
+        return None
+    try:
+        return load_checkpoint(found[-1], trust_env_module=True)
+    except CheckpointError as exc:
+        for older in reversed(found[:-1]):
+            try:
+                load_checkpoint(older, trust_env_module=True)
+            except CheckpointError:
+                continue
+            raise CheckpointError(f"{exc}; the newest valid checkpoint is {older}: resume from it with "
+                                  f"--resume-from {older}") from exc
+        raise CheckpointError(f"{exc}; no older checkpoint of this run is valid") from exc
+
+
 class Run:
     """One training run.
+
+    A resumed run continues from :func:`resume_point`'s checkpoint at step ``S``: the checkpoints newer than
+    ``S`` move to ``checkpoints/abandoned/`` and ``metrics.csv`` keeps the rows up to ``S`` (those after it
+    belong to the segment that is trained again). Temporary files of checkpoint writes killed mid-way are
+    deleted when the run starts.
 
     Args:
         algo: algorithm name (``improved-reinforce``, ...).
@@ -75,21 +131,30 @@ class Run:
         resume: continue from the newest checkpoint in ``out/checkpoints``.
         evaluator: builds the evaluator (at the first :meth:`evaluate`) from the evaluation env's options;
             ``None``: the run cannot evaluate.
+        resume_from: continue from this checkpoint of the run instead (implies ``resume``).
+
+    Raises:
+        CheckpointError: the checkpoint to resume from is not valid (before anything in ``out`` is written).
 
     Attributes:
         start_step: env steps already done (0 for a fresh run).
         restored: ``(tensors, meta)`` of the checkpoint resumed from, else ``None``.
+        saved: checkpoints this run has written.
     """
 
     def __init__(self, algo: str, cfg: CommonConfig, out: str | Path, resume: bool = False,
-                 evaluator: EvaluatorFactory | None = None) -> None:
+                 evaluator: EvaluatorFactory | None = None, resume_from: str | Path | None = None) -> None:
         self.algo, self.cfg, self.out = algo, cfg, Path(out)
         self.ckpt_dir = self.out / "checkpoints"
         self.restored: tuple[dict[str, torch.Tensor], dict[str, Any]] | None = None
         self.start_step = 0
-        if resume and latest_checkpoint(self.ckpt_dir) is not None:
-            self.restored = load_checkpoint(self.ckpt_dir)
+        self.saved = 0
+        if resume or resume_from is not None:
+            self.restored = resume_point(self.ckpt_dir, resume_from)
+        if self.restored is not None:
             self.start_step = int(self.restored[1]["step"])
+            self._set_aside_newer(self.start_step)
+        remove_stale_temporaries(self.ckpt_dir)
         self.logger = RunLogger(self.out, cfg.total_steps, self.start_step, cfg.progress)
         self.eval_due = Every(cfg.eval_every).start_at(self.start_step)
         self.ckpt_due = Every(cfg.checkpoint_every).start_at(self.start_step)
@@ -101,6 +166,20 @@ class Run:
         self._clock_start = time.perf_counter()
         self._eval_seconds = 0.0
         self._wall_before = float(self.restored[1].get("train_wall_s", 0.0)) if self.restored else 0.0
+
+    def _set_aside_newer(self, step: int) -> None:
+        """Moves the checkpoints after ``step`` to ``checkpoints/abandoned/`` (pruning would keep them over
+        the new ones, and a later resume would pick them)."""
+        newer = [p for p in list_checkpoints(self.ckpt_dir) if int(p.stem.split("_")[1]) > step]
+        if not newer:
+            return
+        aside = self.ckpt_dir / ABANDONED
+        aside.mkdir(exist_ok=True)
+        for sidecar in newer:  # the sidecar first: a half-moved checkpoint is no checkpoint
+            for suffix in (".json", ".safetensors"):
+                path = sidecar.with_suffix(suffix)
+                if path.exists():
+                    os.replace(path, aside / path.name)
 
     @property
     def train_wall_s(self) -> float:
@@ -140,11 +219,12 @@ class Run:
     def save(self, step: int, tensors: dict[str, torch.Tensor], meta: dict[str, Any] | None = None,
              generator: np.random.Generator | None = None) -> Path:
         """Checkpoints ``tensors`` plus the config, RNG states and ``meta`` at ``step``."""
+        self.logger.flush()  # the rows up to ``step`` are on disk before the checkpoint that a resume keeps them for
         rng_tensors, rng_meta = rng_state(generator)
         full_meta = {"algo": self.algo, "config": to_dict(self.cfg), "rng": rng_meta,
                      "train_wall_s": self.train_wall_s, **(meta or {})}
         path = save_checkpoint(self.ckpt_dir, step, {**tensors, **rng_tensors}, full_meta, self.cfg.keep_checkpoints)
-        self.logger.writer.flush()
+        self.saved += 1
         return path
 
     def close(self) -> None:

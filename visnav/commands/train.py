@@ -3,9 +3,11 @@
     visnav train --algo improved-reinforce --env VisNav-Straight-v0 --steps 200000 --seed 0 --out runs/ir
     visnav train --algo ppo --env CartPole-v1 --steps 100000 --out runs/ppo --set env_kwargs={}
     visnav train --algo improved-reinforce --out runs/ir --resume --steps 400000   # continue, extend
+    visnav train --algo improved-reinforce --out runs/ir --resume-from runs/ir/checkpoints/step_000380000.json
 
 Precedence: the algorithm's defaults < ``--config FILE`` < ``--set KEY=VALUE`` < the named flags.
-With ``--resume`` the run's saved ``config.yaml`` replaces the defaults.
+With ``--resume`` the run's saved ``config.yaml`` replaces the defaults. When the newest checkpoint is
+corrupt, ``--resume`` refuses and names the newest valid one, which ``--resume-from`` takes.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ def _run(args: argparse.Namespace) -> None:
     overrides.update({k: v for k, v in flags.items() if v is not None})
     if args.no_progress:
         overrides["progress"] = False
-    result = train(args.algo, args.out, config=args.config, resume=args.resume, **overrides)
+    result = train(args.algo, args.out, config=args.config, resume=args.resume,
+                   resume_from=args.resume_from, **overrides)
     if args.json:
         print(json.dumps(result, default=float))
     else:
@@ -49,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, help="random seed")
     p.add_argument("--config", help="YAML file with config fields (unknown keys are an error)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
+    p.add_argument("--resume-from", metavar="CHECKPOINT",
+                   help="continue from this checkpoint of --out (implies --resume); the newer ones move to "
+                        "checkpoints/abandoned/")
     p.add_argument("--num-envs", type=int, help="parallel env instances")
     p.add_argument("--eval-every", type=int, help="greedy evaluation every N env steps")
     p.add_argument("--encoder", help="image encoder (paper_cnn, res_attn, res_attn_lite, transformer)")
