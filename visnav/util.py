@@ -33,6 +33,10 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        OSError: the folder or the file cannot be written (a full disk, a file where a folder should be); one
+            that names no file (a failed write) gets ``path`` as its ``filename``.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -43,8 +47,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.errno is not None and exc.filename is None:
+            # a failed write or fsync (a full disk) names no file: name the one being written, so that the
+            # caller can say which file (and the CLI which of the user's paths) it was
+            exc.filename = str(path)
         raise
     return path
 

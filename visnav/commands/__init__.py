@@ -3,8 +3,9 @@
 A module's parser sets ``func`` (called with the parsed args). User errors are raised as
 :class:`visnav.commands.CLIError` (or :class:`~visnav.config.ConfigError` /
 :class:`~visnav.algos.checkpoint.CheckpointError`) and printed as one line by :mod:`visnav.cli`; a
-file named on the command line that cannot be read is a ``CLIError`` naming it. Anything else is a
-bug and shows its traceback.
+file named on the command line that cannot be read is a ``CLIError`` naming it, and so is an OS error
+on a path the command writes to (:func:`writing_to`). Numeric options check their range when they are
+parsed (:func:`int_range`, :func:`seed_list`). Anything else is a bug and shows its traceback.
 
 Imports: every ``visnav`` call builds the parsers of all verbs, so a verb module imports what its
 command runs (torch, numba-compiled simulator, pandas: seconds) inside its run function, not at the
@@ -14,6 +15,10 @@ top; ``visnav --help`` and a bad argument answer at once.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -23,6 +28,90 @@ from visnav.config import ConfigError, parse_yaml
 
 class CLIError(Exception):
     """A user error: printed as one line, exit code 2."""
+
+
+def int_range(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type``: an integer in ``minimum..maximum`` (no upper bound when ``maximum`` is ``None``).
+
+    A count, a number of steps or a seed outside its range is refused while parsing (one line, exit 2) rather
+    than reaching code where ``-1`` becomes a Python slice or ``0`` an empty evaluation.
+    """
+    wanted = f"an integer >= {minimum}" if maximum is None else f"an integer in {minimum}..{maximum}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {text!r}") from None
+        if value < minimum or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"expected {wanted}, got {value}")
+        return value
+
+    return parse
+
+
+#: counts (episodes, steps, threads, ...): at least 1
+count = int_range(1)
+#: seeds: NumPy and Gymnasium take no negative seed
+seed = int_range(0)
+
+
+def seed_list(text: str) -> tuple[int, ...]:
+    """An argparse ``type``: comma-separated seeds (integers >= 0), none twice (a repeated seed would count one
+    run twice in the statistics)."""
+    seeds = tuple(seed(s.strip()) for s in text.split(",") if s.strip())
+    if not seeds:
+        raise argparse.ArgumentTypeError("expected comma-separated seeds, got none")
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:
+        raise argparse.ArgumentTypeError(f"seed {', '.join(map(str, repeated))} given twice")
+    return seeds
+
+
+def _related(name: Any, path: Path) -> Path | None:
+    """``name`` (an OSError's file name) as an absolute path if it is ``path``, inside it or a folder above it."""
+    if not isinstance(name, (str, os.PathLike)):
+        return None  # no name, or a file descriptor
+    culprit = Path(os.path.abspath(name))
+    return culprit if culprit == path or path in culprit.parents or culprit in path.parents else None
+
+
+@contextlib.contextmanager
+def writing_to(flag: str, path: str | Path | None) -> Iterator[None]:
+    """Turns an OS error on the user's output ``path`` into a one-line :class:`CLIError` naming ``flag``, the path and
+    the reason: a folder that is a file, a place that cannot be written, a full disk.
+
+    An OS error counts when the file it names is ``path``, lies under it (a checkpoint in a run folder) or is a
+    folder above it (a file in the way). Other OS errors (none of the user's paths; no file named) propagate
+    with their traceback. :func:`visnav.util.atomic_write_bytes` names the file it was writing, so a full disk
+    while writing a checkpoint is reported too.
+
+    Args:
+        flag: the option that named ``path`` (``--out``).
+        path: the file or folder the command writes; ``None`` (an optional output not asked for) guards nothing.
+
+    Raises:
+        CLIError: an OS error on ``path``.
+    """
+    if path is None:
+        yield
+        return
+    target = Path(os.path.abspath(path))
+    try:
+        yield
+    except OSError as exc:
+        culprit = _related(exc.filename, target) or _related(exc.filename2, target)
+        if culprit is None:
+            raise
+        # mkdir on a file, open below one: name the file in the way, which strerror ("File exists") does not
+        blocker = next((p for p in (culprit, *culprit.parents) if p.exists() and not p.is_dir()), None) \
+            if isinstance(exc, (FileExistsError, NotADirectoryError)) else None
+        if blocker is not None:
+            reason = f"{'it' if blocker == target else blocker} is a file, not a folder"
+        else:
+            what = "it" if culprit == target else str(culprit)
+            reason = f"cannot write {what} ({exc.strerror or exc})"
+        raise CLIError(f"{flag} {path}: {reason}") from exc
 
 
 def parse_assignments(items: list[str], flag: str = "--set") -> dict[str, Any]:

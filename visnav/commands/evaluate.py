@@ -7,18 +7,16 @@ import json
 from functools import partial
 from pathlib import Path
 
-from visnav.commands import CLIError, add_policy_source, load_agent_arg, parse_assignments
+from visnav.commands import CLIError, add_policy_source, count, load_agent_arg, parse_assignments, seed, writing_to
 
 
 def _run(args: argparse.Namespace) -> None:
+    import torch
+
     from visnav.eval.metrics import aggregate_metrics
     from visnav.eval.records import append_jsonl
     from visnav.eval.runner import EVAL_SEED, evaluate
     from visnav.sim.suite import SUITE_NAMES, get_suite
-
-    if args.threads < 1:
-        raise CLIError(f"--threads must be at least 1, got {args.threads}")
-    import torch
 
     torch.set_num_threads(args.threads)
     suite = args.suite.partition("/")[0]
@@ -37,16 +35,15 @@ def _run(args: argparse.Namespace) -> None:
         factory, env_kwargs = (lambda env: agent), agent.env_kwargs
     expert = planner if args.expert else None
     records = Path(args.records) if args.records else None
-    if records is not None:
-        try:
+    # a folder, a read-only place, a full disk: the user's file name, not a bug
+    with writing_to("--records", records):
+        if records is not None:  # emptied now: a path that cannot be written fails before the evaluation
             records.parent.mkdir(parents=True, exist_ok=True)
             records.write_text("")
-        except OSError as exc:  # a folder, a read-only place: the user's file name, not a bug
-            raise CLIError(f"--records {records}: cannot write it ({exc.strerror or exc})") from exc
-    seed = EVAL_SEED if args.seed is None else args.seed
-    traces = evaluate(factory, args.suite, args.split, episodes=args.episodes, seed=seed, algo=algo,
-                      expert_factory=expert, env_kwargs=env_kwargs, progress=not args.json,
-                      on_episode=(lambda t: append_jsonl(records, t)) if records is not None else None)
+        traces = evaluate(factory, args.suite, args.split, episodes=args.episodes,
+                          seed=EVAL_SEED if args.seed is None else args.seed, algo=algo, expert_factory=expert,
+                          env_kwargs=env_kwargs, progress=not args.json,
+                          on_episode=(lambda t: append_jsonl(records, t)) if records is not None else None)
     metrics = aggregate_metrics(traces)
     summary = {"suite": args.suite, "split": args.split, "algo": algo, **metrics}
     summary["episodes"] = int(metrics["episodes"])
@@ -95,8 +92,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sim, extreme, robustness or urban, or one group of it as SUITE/GROUP (e.g. "
                         "robustness/speed_2-4; episode k of the selection uses noise seed --seed + k)")
     p.add_argument("--split", default="test", choices=["train", "test"], help="which split of the suite")
-    p.add_argument("--episodes", type=int, default=None, help="evaluate only the first N instances")
-    p.add_argument("--seed", type=int, default=None,
+    p.add_argument("--episodes", type=count, default=None, help="evaluate only the first N instances (N >= 1)")
+    p.add_argument("--seed", type=seed, default=None,
                    help="reset seed of the first scenario (scenario k gets --seed + k: its sensor noise); default "
                         "1000000, the seed of the training-time evaluation, so both give a checkpoint one figure")
     p.add_argument("--expert", action="store_true",
@@ -113,7 +110,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "Default: the rule the checkpoint's run was configured with (decision_rule)")
     p.add_argument("--smoothing", type=float, default=None,
                    help="with --decision interpolation: weight of the previous wheel command in [0, 1) (default 0)")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--threads", type=count, default=1,
                    help="torch threads for the policy (default 1: a batch-1 forward pass gains little from more, "
                         "and with another busy process on the machine 2 threads run up to ~30x slower)")
     p.set_defaults(func=_run)

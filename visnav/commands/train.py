@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from visnav.commands import parse_assignments
+from visnav.commands import count, int_range, parse_assignments, seed, writing_to
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -27,8 +27,9 @@ def _run(args: argparse.Namespace) -> None:
     overrides.update({k: v for k, v in flags.items() if v is not None})
     if args.no_progress:
         overrides["progress"] = False
-    result = train(args.algo, args.out, config=args.config, resume=args.resume,
-                   resume_from=args.resume_from, **overrides)
+    with writing_to("--out", args.out):  # a file in the way, a place that cannot be written, a full disk
+        result = train(args.algo, args.out, config=args.config, resume=args.resume,
+                       resume_from=args.resume_from, **overrides)
     if args.json:
         print(json.dumps(result, default=float))
     else:
@@ -48,15 +49,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algo", required=True, choices=available_algorithms(), help="algorithm")
     p.add_argument("--out", required=True, help="run folder")
     p.add_argument("--env", help="env ID (VisNav-Straight-v0, CartPole-v1, module:EnvId, ...)")
-    p.add_argument("--steps", type=int, help="total env steps")
-    p.add_argument("--seed", type=int, help="random seed")
+    p.add_argument("--steps", type=count, help="total env steps")
+    p.add_argument("--seed", type=seed, help="random seed (>= 0)")
     p.add_argument("--config", help="YAML file with config fields (unknown keys are an error)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     p.add_argument("--resume-from", metavar="CHECKPOINT",
                    help="continue from this checkpoint of --out (implies --resume); the newer ones move to "
                         "checkpoints/abandoned/")
-    p.add_argument("--num-envs", type=int, help="parallel env instances")
-    p.add_argument("--eval-every", type=int, help="greedy evaluation every N env steps")
+    p.add_argument("--num-envs", type=count, help="parallel env instances")
+    p.add_argument("--eval-every", type=int_range(0), help="greedy evaluation every N env steps (0: only at the end)")
     p.add_argument("--encoder", help="image encoder (paper_cnn, res_attn, res_attn_lite, transformer)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="any config field, value in YAML syntax; dotted keys reach into mappings "
