@@ -152,11 +152,11 @@ def load_checkpoint(path: str | Path,
         if found is None:
             raise CheckpointError(f"no checkpoint in {path}")
         path = found
+    if not path.exists():
+        raise CheckpointError(f"checkpoint not found: {path}")
     if path.suffix not in (".json", ".safetensors"):
         raise CheckpointError(f"{path} is not a checkpoint: expected a step_*.json sidecar, its .safetensors file "
                               "or a run folder")
-    if not path.exists():
-        raise CheckpointError(f"checkpoint not found: {path}")
     json_path = path.with_suffix(".json")
     if not json_path.exists():
         raise CheckpointError(f"checkpoint {path} has no sidecar {json_path.name} (a checkpoint is both files: the "
