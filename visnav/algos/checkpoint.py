@@ -232,8 +232,8 @@ def check_env_module(meta: dict[str, Any], where: str | Path, trust_env_module: 
     module = env_id.split(":", 1)[0] if ":" in env_id else None
     if module is not None and module.split(".")[0] != "visnav" and not trust_env_module:
         raise CheckpointError(f"checkpoint {where} names env {env_id!r}: building it would import module {module!r}, "
-                              "which runs its code; load with trust_env_module=True (CLI: --trust-env-module) "
-                              "only if you trust where the checkpoint came from")
+                              "which runs its code; only if you trust where the checkpoint came from, load it with "
+                              "trust_env_module=True (visnav evaluate / export: --trust-env-module)")
 
 
 def require_config(meta: dict[str, Any], where: str | Path, keys: tuple[str, ...]) -> dict[str, Any]:
