@@ -203,6 +203,17 @@ def test_resume_drops_the_rows_of_the_abandoned_segment(cartpole_run, tmp_path):
     assert [k for k, n in collections.Counter(_rows(run)).items() if n > 1] == []
 
 
+def test_a_row_cut_by_a_kill_is_dropped_and_not_joined(tmp_path):
+    from visnav.algos.logger import RunLogger
+
+    (tmp_path / "metrics.csv").write_text("step,wall_time,name,value\r\n200,1.0,losses/x,0.5\r\n240,2.0,loss")
+    logger = RunLogger(tmp_path, 400, start_step=200, progress=False)
+    logger.scalar("losses/x", 0.25, 220)
+    logger.scalar("losses/x", 0.75, 220)  # a second value at the same step: dropped
+    logger.close()
+    assert metric(tmp_path, "losses/x") == [(200, 0.5), (220, 0.25)]
+
+
 # --- resume determinism -----------------------------------------------------------------------------
 
 def test_resume_from_a_checkpoint_is_deterministic_whatever_the_killed_segment_left(cartpole_run, tmp_path):

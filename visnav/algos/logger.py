@@ -60,22 +60,23 @@ class RunLogger:
         self.latest: dict[str, float] = {}
 
     def _keep_until(self, path: Path, start_step: int) -> None:
-        """Rewrites ``metrics.csv`` (atomically) without the rows after ``start_step``."""
+        """Rewrites ``metrics.csv`` (atomically) without the rows after ``start_step`` and a row cut short."""
         with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))[1:]
+            text = fh.read()
+        rows = list(csv.reader(io.StringIO(text)))[1:]
         kept = []
         for row in rows:
             try:
                 step = int(row[0])
-            except (IndexError, ValueError):  # a row cut by a kill mid-write
+            except (IndexError, ValueError):  # cut by a kill mid-write
                 continue
             if step <= start_step and len(row) == len(_HEADER):
                 kept.append(row)
                 self._written[row[2]] = max(step, self._written.get(row[2], step))
-        if len(kept) != len(rows):
-            text = io.StringIO()
-            csv.writer(text).writerows([_HEADER, *kept])
-            atomic_write_text(path, text.getvalue())
+        if len(kept) != len(rows) or not text.endswith("\n"):  # rows appended after a cut one would join it
+            rewritten = io.StringIO()
+            csv.writer(rewritten).writerows([_HEADER, *kept])
+            atomic_write_text(path, rewritten.getvalue())
 
     def scalar(self, name: str, value: float, step: int) -> None:
         """Records one value (TensorBoard + CSV); a metric's second value at the same step is dropped."""
