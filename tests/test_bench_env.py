@@ -74,7 +74,7 @@ def test_against_a_commit_that_does_not_exist_is_one_line_and_exit_2(capsys):
         bench_env.compare_against("no-such-rev-xyz", steps=10, seed=0, repeats=1)
     assert main(["bench", "env", "--repeats", "0"]) == 2
     err = capsys.readouterr().err
-    assert "repeats must be at least 1" in err and len(err.strip().splitlines()) == 1
+    assert "argument --repeats: expected an integer >= 1, got 0" in err and len(err.strip().splitlines()) == 1
 
 
 def test_vizdoom_missing_is_skipped_with_a_message(monkeypatch):

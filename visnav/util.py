@@ -1,4 +1,5 @@
-"""Small helpers every layer may use: atomic file writes and the library versions of a run.
+"""Small helpers every layer may use: atomic file writes, OS errors that name the file, the library versions
+of a run.
 
 This is the bottom layer of the package: it imports nothing from visnav, so any module can use it
 without creating an import cycle.
@@ -6,17 +7,41 @@ without creating an import cycle.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
 import os
 import platform
 import subprocess
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 # distributions reported by :func:`versions` (key → distribution name)
 _LIBRARIES = {"visnav": "visnav", "torch": "torch", "numpy": "numpy", "gymnasium": "gymnasium",
               "stable_baselines3": "stable-baselines3", "onnxruntime": "onnxruntime", "numba": "numba"}
+
+
+@contextlib.contextmanager
+def errors_name(path: str | Path) -> Iterator[None]:
+    """Makes an OS error raised inside name ``path`` as its file.
+
+    A failed write or fsync (a full disk) names no file, and an error on a temporary file names that one;
+    with ``path`` as its ``filename`` the caller can say which of its files could not be written (and
+    :func:`visnav.commands.writing_to`, which of the user's paths it was).
+
+    Args:
+        path: the file being written.
+
+    Raises:
+        OSError: the error raised inside, with ``filename`` ``path`` and no ``filename2``.
+    """
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno is not None:  # without an errno, str(exc) would become "[Errno None] None: path"
+            exc.filename, exc.filename2 = str(path), None
+        raise
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -35,24 +60,23 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
         ``path`` as a :class:`~pathlib.Path`.
 
     Raises:
-        OSError: the folder or the file cannot be written (a full disk, a file where a folder should be); one
-            that names no file (a failed write) gets ``path`` as its ``filename``.
+        OSError: the folder or the file cannot be written (a full disk, a file where a folder should be). Its
+            ``filename`` is the folder when that cannot be made, otherwise ``path`` (not the temporary file).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(exc, OSError) and exc.errno is not None and exc.filename is None:
-            # a failed write or fsync (a full disk) names no file: name the one being written, so that the
-            # caller can say which file (and the CLI which of the user's paths) it was
-            exc.filename = str(path)
+        with errors_name(path):  # not the temporary file's name: the one the caller asked for
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+    except BaseException:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
     return path
 

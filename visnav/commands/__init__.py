@@ -57,14 +57,10 @@ seed = int_range(0)
 
 
 def seed_list(text: str) -> tuple[int, ...]:
-    """An argparse ``type``: comma-separated seeds (integers >= 0), none twice (a repeated seed would count one
-    run twice in the statistics)."""
+    """An argparse ``type``: comma-separated seeds, each an integer >= 0 (a preset itself refuses repeats)."""
     seeds = tuple(seed(s.strip()) for s in text.split(",") if s.strip())
     if not seeds:
-        raise argparse.ArgumentTypeError("expected comma-separated seeds, got none")
-    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
-    if repeated:
-        raise argparse.ArgumentTypeError(f"seed {', '.join(map(str, repeated))} given twice")
+        raise argparse.ArgumentTypeError(f"expected comma-separated seeds, got {text!r}")
     return seeds
 
 
@@ -83,8 +79,8 @@ def writing_to(flag: str, path: str | Path | None) -> Iterator[None]:
 
     An OS error counts when the file it names is ``path``, lies under it (a checkpoint in a run folder) or is a
     folder above it (a file in the way). Other OS errors (none of the user's paths; no file named) propagate
-    with their traceback. :func:`visnav.util.atomic_write_bytes` names the file it was writing, so a full disk
-    while writing a checkpoint is reported too.
+    with their traceback. :func:`visnav.util.atomic_write_bytes` names the file it was writing (see
+    :func:`visnav.util.errors_name`), so a full disk while writing a checkpoint is reported too.
 
     Args:
         flag: the option that named ``path`` (``--out``).

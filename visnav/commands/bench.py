@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from visnav.commands import count, seed
+
 
 def _run(args: argparse.Namespace) -> None:
     if args.what == "env":
@@ -34,13 +36,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="env: simulator steps/s; model: policy size, FLOPs, latency, memory; "
                         "train: training env-steps/s of improved-reinforce vs SB3 A2C and PPO")
     p.add_argument("--json", action="store_true", help="print the figures as JSON instead of Markdown")
-    p.add_argument("--steps", type=int, default=20_000, help="env and train: env steps per measurement")
-    p.add_argument("--seed", type=int, default=0, help="env only: seed of the scenes and random actions")
+    p.add_argument("--steps", type=count, default=20_000, help="env and train: env steps per measurement")
+    p.add_argument("--seed", type=seed, default=0, help="env only: seed of the scenes and random actions")
     p.add_argument("--sunny-only", action="store_true",
                    help="env only: skip the second scene (heavy rain with every sensor noise on)")
     p.add_argument("--against", metavar="REV",
                    help="env only: also measure git commit REV (in a temporary worktree) beside this checkout "
                         "and print the ratios")
-    p.add_argument("--repeats", type=int, default=3,
+    p.add_argument("--repeats", type=count, default=3,
                    help="env only: interleaved repeats of the ViZDoom and --against comparisons (median)")
     p.set_defaults(func=_run)

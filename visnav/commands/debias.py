@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from visnav.commands import CLIError
+from visnav.commands import CLIError, count, writing_to
 
 
 def _taus(text: str) -> list[float]:
@@ -24,14 +24,13 @@ def _run(args: argparse.Namespace) -> None:
     from visnav.deploy.logit_adjustment import adjust_checkpoint
 
     taus = _taus(args.tau)
-    if args.episodes < 1:
-        raise CLIError("--episodes must be at least 1")
     if not 0.0 < args.alpha < 1.0:
         raise CLIError(f"--alpha must be in (0, 1), got {args.alpha}")
     log = None if args.json else (lambda line: print(line, file=sys.stderr, flush=True))
     try:
-        summary = adjust_checkpoint(args.checkpoint, args.out, taus, episodes=args.episodes, alpha=args.alpha,
-                                    progress=log)
+        with writing_to("--out", args.out):
+            summary = adjust_checkpoint(args.checkpoint, args.out, taus, episodes=args.episodes, alpha=args.alpha,
+                                        progress=log)
     except CheckpointError as exc:
         raise CLIError(str(exc)) from exc
     if args.json:
@@ -57,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tau", default="0,0.25,0.5,0.75",
                    help="adjustment strength, or comma-separated candidates to choose from on the training split "
                         "(0 = unchanged; default 0,0.25,0.5,0.75)")
-    p.add_argument("--episodes", type=int, default=800,
+    p.add_argument("--episodes", type=count, default=800,
                    help="training-split scenarios (the first N, one greedy episode each) for the prior and for each "
                         "candidate (default 800, the whole split: ~3.5 min per candidate on one core)")
     p.add_argument("--alpha", type=float, default=0.05,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
-from visnav.commands import CLIError
+from visnav.commands import CLIError, int_range, seed
 from visnav.commands.reproduce import run_and_print
 from visnav.reproduce.presets import MAIN, MainJob
 
@@ -41,7 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "same --out redoes only the stages whose inputs changed and resumes an "
                                    "interrupted one.")
     p.add_argument("--out", default="runs/main", help="output directory (default runs/main)")
-    p.add_argument("--episodes", type=int, default=None, help="evaluate only the first N test scenarios (default all)")
-    p.add_argument("--train-steps", type=int, default=40_000, help="env steps of the short training (default 40000)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the short training")
+    # the ranges that sized_job checks, here too: a bad value is refused before anything is imported
+    p.add_argument("--episodes", type=int_range(1, 200), default=None,
+                   help="evaluate only the first N test scenarios (1..200; default all)")
+    p.add_argument("--train-steps", type=int_range(2_000), default=40_000,
+                   help="env steps of the short training (at least 2000; default 40000)")
+    p.add_argument("--seed", type=seed, default=1, help="seed of the short training")
     p.set_defaults(func=_run)

@@ -8,6 +8,7 @@ from functools import partial
 from pathlib import Path
 
 from visnav.commands import CLIError, add_policy_source, count, load_agent_arg, parse_assignments, seed, writing_to
+from visnav.util import errors_name
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -35,6 +36,11 @@ def _run(args: argparse.Namespace) -> None:
         factory, env_kwargs = (lambda env: agent), agent.env_kwargs
     expert = planner if args.expert else None
     records = Path(args.records) if args.records else None
+
+    def record(trace) -> None:
+        with errors_name(records):  # a full disk's error names no file
+            append_jsonl(records, trace)
+
     # a folder, a read-only place, a full disk: the user's file name, not a bug
     with writing_to("--records", records):
         if records is not None:  # emptied now: a path that cannot be written fails before the evaluation
@@ -43,7 +49,7 @@ def _run(args: argparse.Namespace) -> None:
         traces = evaluate(factory, args.suite, args.split, episodes=args.episodes,
                           seed=EVAL_SEED if args.seed is None else args.seed, algo=algo, expert_factory=expert,
                           env_kwargs=env_kwargs, progress=not args.json,
-                          on_episode=(lambda t: append_jsonl(records, t)) if records is not None else None)
+                          on_episode=record if records is not None else None)
     metrics = aggregate_metrics(traces)
     summary = {"suite": args.suite, "split": args.split, "algo": algo, **metrics}
     summary["episodes"] = int(metrics["episodes"])

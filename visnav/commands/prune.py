@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from visnav.commands import CLIError
+from visnav.commands import CLIError, count, seed, writing_to
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -14,11 +14,10 @@ def _run(args: argparse.Namespace) -> None:
 
     if not 0.0 < args.ratio < 1.0:
         raise CLIError(f"--ratio must be in (0, 1), got {args.ratio}")
-    if args.frames < 1 or args.steps < 1 or args.rounds < 1:
-        raise CLIError("--frames, --steps and --rounds must be at least 1")
     try:
-        summary = compress_checkpoint(args.checkpoint, args.out, ratio=args.ratio, frames=args.frames,
-                                      steps=args.steps, seed=args.seed, rounds=args.rounds, half=args.half)
+        with writing_to("--out", args.out):
+            summary = compress_checkpoint(args.checkpoint, args.out, ratio=args.ratio, frames=args.frames,
+                                          steps=args.steps, seed=args.seed, rounds=args.rounds, half=args.half)
     except CheckpointError as exc:
         raise CLIError(str(exc)) from exc
     if args.json:
@@ -39,12 +38,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", required=True, help="improved-reinforce / reinforce checkpoint file or run folder")
     p.add_argument("--out", required=True, help="folder for the pruned checkpoint")
     p.add_argument("--ratio", type=float, default=0.5, help="fraction of channels removed per group (default 0.5)")
-    p.add_argument("--frames", type=int, default=20_000, help="states collected for distillation per round")
-    p.add_argument("--steps", type=int, default=2_000, help="distillation Adam steps per round")
-    p.add_argument("--rounds", type=int, default=1,
+    p.add_argument("--frames", type=count, default=20_000, help="states collected for distillation per round")
+    p.add_argument("--steps", type=count, default=2_000, help="distillation Adam steps per round")
+    p.add_argument("--rounds", type=count, default=1,
                    help="distillation rounds: the teacher drives the first, the pruned student each later one and "
                         "its states are added (DAgger-style; default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the state collection and minibatches")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the state collection and minibatches")
     p.add_argument("--half", action="store_true",
                    help="store the weights as float16: half the file size; they are cast back to float32 on loading")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")

@@ -18,18 +18,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from visnav.commands import CLIError
+from visnav.commands import CLIError, seed_list, writing_to
 from visnav.reproduce.presets import PRESETS, STAGES, MainJob, Preset
-
-
-def _seeds(text: str) -> tuple[int, ...]:
-    try:
-        seeds = tuple(int(s) for s in text.split(",") if s.strip())
-    except ValueError as exc:
-        raise CLIError(f"--seeds expects comma-separated integers, got {text!r}") from exc
-    if not seeds:
-        raise CLIError("--seeds is empty")
-    return seeds
 
 
 def run_and_print(preset: Preset | MainJob, out: str | Path, progress: bool = True,
@@ -41,8 +31,9 @@ def run_and_print(preset: Preset | MainJob, out: str | Path, progress: bool = Tr
     from visnav.reproduce.run import run_preset
 
     started = time.perf_counter()
-    result = run_preset(preset, out, progress=progress, stages=stages,
-                        log=(lambda line: print(line, file=sys.stderr, flush=True)) if progress else None)
+    with writing_to("--out", out):  # a file in the way, a place that cannot be written, a full disk
+        result = run_preset(preset, out, progress=progress, stages=stages,
+                            log=(lambda line: print(line, file=sys.stderr, flush=True)) if progress else None)
     for key, value in result["summary"].items():
         print(f"{key.removesuffix('_nsr'):16s} NSR {value:5.1f} %  (sim suite, test split)")
     print(f"report: {result['report']}  ({(time.perf_counter() - started) / 60:.1f} min)")
@@ -53,7 +44,7 @@ def _run(args: argparse.Namespace) -> None:
     preset = PRESETS[args.preset]
     if args.seeds:
         try:
-            preset = preset.with_seeds(_seeds(args.seeds))
+            preset = preset.with_seeds(args.seeds)
         except ValueError as exc:
             raise CLIError(str(exc)) from exc
     stages = [s.strip() for s in args.stages.split(",")] if args.stages else None
@@ -75,8 +66,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "OUT redoes only the stages whose inputs changed and finishes interrupted ones.")
     p.add_argument("--preset", required=True, choices=list(PRESETS), help=f"what to run ({presets})")
     p.add_argument("--out", required=True, help="run directory (created; an existing one is resumed)")
-    p.add_argument("--seeds", help="comma-separated training seeds instead of the preset's (e.g. 0,1,2; at least "
-                                   "two for the statistics; one for main)")
+    p.add_argument("--seeds", type=seed_list,
+                   help="comma-separated training seeds (>= 0) instead of the preset's (e.g. 0,1,2; at "
+                        "least two for the statistics; one for main)")
     p.add_argument("--stages", help=f"comma-separated subset of the stages {','.join(STAGES)} (later stages read "
                                     "what earlier ones wrote)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars or stage lines on stderr")

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
+from pathlib import Path
 
-from visnav.commands import CLIError
+from visnav.commands import CLIError, count, writing_to
+from visnav.util import atomic_write_bytes
 
 LIST_COLUMNS = ("id", "split", "group", "layout_kind", "layout", "obstacle_type", "lighting", "weather", "n_dynamic",
                 "seed", "route_length")
@@ -38,8 +41,16 @@ def _show(args: argparse.Namespace) -> None:
         find_instance(args.id)
     except KeyError as exc:
         raise CLIError(f"unknown scenario id '{args.id}' (see 'visnav scenarios list')") from exc
-    path = render_instance_png(args.id, args.out, width=args.width, height=args.height)
-    print(f"wrote {path}")
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":  # OpenCV picks the format by the suffix and has no writer for most
+        raise CLIError(f"--out must name a .png file, got {out}")
+    # rendered into a folder of our own, then written all at once: an unwritable --out is then an OSError that
+    # names it (OpenCV only returns False) and a failed write leaves no half-written PNG
+    with tempfile.TemporaryDirectory() as tmp:
+        data = render_instance_png(args.id, Path(tmp) / "scene.png", width=args.width, height=args.height).read_bytes()
+    with writing_to("--out", out):
+        atomic_write_bytes(out, data)
+    print(f"wrote {out}")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -57,6 +68,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                             description="Render an instance: camera view at the start beside the top-down map.")
     show.add_argument("id", help="instance id, e.g. sim-0042 (see 'visnav scenarios list')")
     show.add_argument("--out", required=True, help="PNG file to write")
-    show.add_argument("--width", type=int, default=160, help="camera width in pixels")
-    show.add_argument("--height", type=int, default=120, help="camera height in pixels")
+    show.add_argument("--width", type=count, default=160, help="camera width in pixels")
+    show.add_argument("--height", type=count, default=120, help="camera height in pixels")
     show.set_defaults(func=_show)
