@@ -230,3 +230,14 @@ def test_an_os_error_on_another_path_is_not_a_user_error(tmp_path):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
     with pytest.raises(CLIError, match=f"--out {out}: cannot write {out / 'a' / 'b.json'} "), writing_to("--out", out):
         raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(out / "a" / "b.json"))
+
+
+def test_export_refuses_an_opset_the_exporter_silently_replaced(tmp_path, capsys):
+    # the exporter cannot convert this policy down to opset 13; it used to write opset 18 and exit 0
+    out = tmp_path / "policy.onnx"
+    assert main(["export", "--pretrained", "--weights", "fp32", "--opset", "13", "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    last = captured.err.strip().splitlines()[-1]  # the exporter's own log lines come before it
+    assert last == ("error: --opset 13: this policy cannot be exported in it (the exporter fell back to 18; "
+                    f"{out} removed)")
+    assert captured.out == "" and not out.exists()

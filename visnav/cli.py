@@ -2,8 +2,9 @@
 
 Verbs live in :mod:`visnav.commands`, one module each, listed in ``VERBS``.
 
-Expected errors — bad command-line input (:class:`~visnav.commands.CLIError`, which commands also
-raise for a user-named file that cannot be read), a bad config (:class:`~visnav.config.ConfigError`)
+Expected errors — bad command-line input (:class:`~visnav.commands.CLIError`: a number out of range is
+refused by the parser, and commands raise it for a user-named file that cannot be read or a path that
+cannot be written, see :func:`visnav.commands.writing_to`), a bad config (:class:`~visnav.config.ConfigError`)
 or a bad checkpoint file (:class:`~visnav.algos.checkpoint.CheckpointError`) — print one line
 ``error: ...`` and exit with code 2. Any other exception is a bug and propagates with its traceback.
 """
