@@ -93,3 +93,25 @@ def test_vizdoom_side_by_side_runs_both_engines():
     assert out["ours_sps"] > 0 and out["theirs_sps"] > 0
     assert out["ratio"] == pytest.approx(out["ours_sps"] / out["theirs_sps"], rel=0.01)
     assert out["target"] == 2.0
+
+
+def test_every_in_process_measurement_starts_from_an_empty_world_cache(monkeypatch):
+    from visnav.envs.scenario_source import WORLD_CACHE
+    from visnav.sim.scenarios import ScenarioSpec
+
+    seen = []
+
+    def fake(kind):
+        def measure(env_id, width, height, steps, seed, **kwargs):
+            seen.append((kind, len(WORLD_CACHE._items)))
+            WORLD_CACHE.get(ScenarioSpec(layout_kind="straight", seed=len(seen)))  # as a measurement would
+            return {"step": 2.0, "with_resets": 1.0, "episodes": 1}
+        return measure
+
+    monkeypatch.setattr(bench_env.env_probe, "measure", fake("single"))
+    monkeypatch.setattr(bench_env, "_vector", fake("vector"))
+    monkeypatch.setattr(bench_env, "compare_vizdoom", lambda *a: {"skipped": "no"})
+    out = bench_env.run(steps=10, seed=0, extra=None)
+    # sunny and rainy scenes at both resolutions, single then vector env: none finds a cached world
+    assert seen == [("single", 0), ("vector", 0)] * 4
+    assert [r["step_target_sps"] for r in out["rows"]] == [15_000, 7_500] * 2

@@ -40,6 +40,7 @@ import numpy as np
 import visnav
 from visnav.bench import env_probe
 from visnav.config import ConfigError
+from visnav.envs.scenario_source import WORLD_CACHE
 
 RESOLUTIONS = ((64, 64), (160, 120))
 #: steps/s targets (step only, with resets; ``None`` = none) of the sunny dense scene
@@ -132,6 +133,7 @@ def compare_vizdoom(steps: int, seed: int, repeats: int) -> dict[str, Any]:
         return {"skipped": "ViZDoom is not installed (pip install vizdoom): side-by-side skipped"}
     ours, theirs = [], []
     for _ in range(repeats):
+        WORLD_CACHE.clear()  # every reset generates a fresh instance, as in the first repeat
         ours.append(env_probe.measure("VisNav-Urban-v0", 160, 120, steps, seed)["with_resets"])
         theirs.append(_vizdoom(160, 120, steps, seed))
     return _comparison(ours, theirs) | {"target": VIZDOOM_TARGET}
@@ -232,7 +234,10 @@ def run(steps: int = 20_000, seed: int = 0, extra: dict[str, dict[str, Any]] | N
     scenes.update(extra or {})
     for scene, kwargs in scenes.items():
         for width, height in RESOLUTIONS:
+            # an empty world cache for each: the scenes and the vector env draw the same instances
+            WORLD_CACHE.clear()
             single = env_probe.measure("VisNav-Dense-v0", width, height, steps, seed, **kwargs)
+            WORLD_CACHE.clear()
             vec = _vector("VisNav-Dense-v0", width, height, steps, seed, **kwargs)
             step_target, resets_target = TARGETS[(width, height)]
             results["rows"].append({

@@ -62,6 +62,10 @@ class _WorldCache:
             self._items.move_to_end(spec)
         return world
 
+    def clear(self) -> None:
+        """Forget every world (benchmarks of fresh resets start from an empty cache)."""
+        self._items.clear()
+
 
 WORLD_CACHE = _WorldCache()
 
