@@ -241,3 +241,15 @@ def test_export_refuses_an_opset_the_exporter_silently_replaced(tmp_path, capsys
     assert last == ("error: --opset 13: this policy cannot be exported in it (the exporter fell back to 18; "
                     f"{out} removed)")
     assert captured.out == "" and not out.exists()
+
+
+def test_python_api_rejects_what_the_cli_rejects():
+    # the same bounds hold for callers of the library, not only for the command line
+    from visnav.config import ConfigError
+    from visnav.eval.runner import evaluate
+    from visnav.train import train
+
+    with pytest.raises(ValueError, match="episodes"):
+        evaluate(lambda env: None, "sim", "test", episodes=-1, progress=False)
+    with pytest.raises(ConfigError, match="seed"):
+        train("improved-reinforce", "/nonexistent/never", seed=-1)

@@ -66,6 +66,8 @@ class CommonConfig:
         for name in ("eval_every", "checkpoint_every", "log_every"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name}: must not be negative")
+        if not 0 <= self.seed < 2**32:  # NumPy's and Gymnasium's seeds are unsigned 32-bit
+            raise ConfigError(f"seed: must be in [0, 2**32), got {self.seed}")
         if self.vectorization not in ("auto", "native", "sync", "async"):
             raise ConfigError(f"vectorization: {self.vectorization!r} is not one of auto, native, sync, async")
 

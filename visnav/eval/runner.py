@@ -463,7 +463,12 @@ def evaluate(agent_factory: AgentFactory, suite: str, split: str, episodes: int 
 
     Returns:
         One trace per episode, in suite order.
+
+    Raises:
+        ValueError: ``episodes`` is below 1.
     """
+    if episodes is not None and episodes < 1:
+        raise ValueError(f"episodes: must be at least 1, got {episodes}")
     instances = get_suite(suite, split)
     count = len(instances) if episodes is None else min(episodes, len(instances))
     traces: list[EpisodeTrace] = []
