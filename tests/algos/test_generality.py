@@ -127,7 +127,7 @@ def test_every_learner_takes_every_kind_of_box(algo, kind, tmp_path):
     result = train(algo, out, env_id="tests.algos.toy_envs:ToyKinds-v0",
                    env_kwargs={"kind": kind, "continuous": continuous}, total_steps=256, **FAST, **LEARNERS[algo])
     assert result["step"] >= 256 and np.isfinite(result["eval"]["episodic_return"])
-    agent = visnav.load_agent(out)
+    agent = visnav.load_agent(out, trust_env_module=True)  # the toy envs' module is this suite's own
     _, image_shape, vector_dim = KINDS[kind]
     layouts = _layouts(agent)
     assert layouts and all((lay.image_shape, lay.vector_dim) == (image_shape, vector_dim) for lay in layouts)
@@ -145,7 +145,7 @@ def test_improved_reinforce_learns_a_float_table(tmp_path):
                    env_kwargs={"kind": "float_table"}, total_steps=12_000, learning_rate=1e-3, gamma=0.5,
                    epsilon_start=0.05, epsilon_end=0.0, **FAST)
     assert result["eval"]["episodic_return"] >= 7.5  # of 8 (chance: 4)
-    assert _return(visnav.load_agent(tmp_path / "run"), "float_table") >= 7.5
+    assert _return(visnav.load_agent(tmp_path / "run", trust_env_module=True), "float_table") >= 7.5
 
 
 def test_sb3_agent_of_a_channels_last_grid_acts_as_trained(tmp_path):
@@ -155,17 +155,18 @@ def test_sb3_agent_of_a_channels_last_grid_acts_as_trained(tmp_path):
                    env_kwargs={"kind": "small_grid"}, total_steps=4_096, learning_rate=1e-3, gamma=0.5,
                    n_steps=32, n_epochs=4, **FAST)
     assert result["eval"]["episodic_return"] >= 7.5
-    assert _return(visnav.load_agent(tmp_path / "run"), "small_grid") >= 7.5
+    assert _return(visnav.load_agent(tmp_path / "run", trust_env_module=True), "small_grid") >= 7.5
 
 
 def test_image_keys_option_and_its_errors(tmp_path):
     common = dict(env_id="tests.algos.toy_envs:ToyKinds-v0", total_steps=64, **FAST)
     train("improved-reinforce", tmp_path / "flat", env_kwargs={"kind": "uint8_chw"}, image_keys=[], **common)
-    layout = visnav.load_agent(tmp_path / "flat").policy.layout
+    layout = visnav.load_agent(tmp_path / "flat", trust_env_module=True).policy.layout
     assert (layout.image_shape, layout.vector_dim) == (None, 768)
     train("ppo", tmp_path / "forced", env_kwargs={"kind": "float_table"}, image_keys=["obs"], encoder="res_attn_lite",
           n_steps=8, n_epochs=1, **common)
-    assert {lay.image_shape for lay in _layouts(visnav.load_agent(tmp_path / "forced"))} == {(1, 5, 5)}
+    forced = visnav.load_agent(tmp_path / "forced", trust_env_module=True)
+    assert {lay.image_shape for lay in _layouts(forced)} == {(1, 5, 5)}
     with pytest.raises(ConfigError, match="too small for 'paper_cnn', which takes 11×11"):
         train("improved-reinforce", tmp_path / "small", env_kwargs={"kind": "float_table"}, image_keys=["obs"],
               **common)
