@@ -2,10 +2,17 @@
 
 Registered by name (``discrete``, ``continuous``, ``interpolation``); the environment takes
 the name from its config. Each part maps a *batch* of actions to a (N, 2) wheel array.
+
+Every batch is checked first (:func:`check_actions`), at the env's boundary, before anything reaches
+the simulator: a wrong shape, a dtype that is no number (``None``, a string), a fractional or
+out-of-range discrete action, or a NaN/inf Box action raises ``TypeError``/``ValueError`` naming the
+action and the action space, as Gymnasium's spaces define them. Finite Box actions outside
+``[-1, 1]`` are clipped, as before.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -16,6 +23,61 @@ from visnav.config import ConfigError
 from visnav.sim.robot import ACTION_STEER_DEG, RobotConfig, discrete_wheel_table, wheel_speeds
 
 MAX_STEER_DEG = 30.0
+
+_INTEGER_KINDS = frozenset("iu")  # NumPy dtype kinds a Discrete action may have (bool is none of them)
+_NUMBER_KINDS = frozenset("iuf")  # ... and a Box action
+_PYTHON_CHECK_SIZE = 48  # up to this many values the finiteness check loops in Python (see _all_finite)
+
+
+def check_actions(actions: object, space: spaces.Space, n: int, kinds: frozenset[str]) -> np.ndarray:
+    """``actions`` as an array of ``n`` actions of ``space``, or a clear error naming both.
+
+    The batch is the env's: the single env passes its one action as a batch of one, so the errors
+    show that action and the shape of one action. Cheap on purpose (the step's hot path): one
+    ``asarray``, a dtype and a shape comparison, and one ``isfinite`` for float batches.
+
+    Args:
+        actions: what the caller passed (array-like).
+        space: the space of *one* action.
+        n: the batch size the env steps.
+        kinds: the dtype kinds accepted (integers for ``Discrete``, numbers for ``Box``).
+
+    Raises:
+        TypeError: the actions are not numbers of an accepted kind (``None``, strings, objects,
+            bools, complex, floats for a ``Discrete`` space).
+        ValueError: the shape is not ``(n, *space.shape)``, or a float action is NaN or infinite.
+    """
+    a = np.asarray(actions)
+    if a.dtype.kind not in kinds:
+        want = "integers" if kinds == _INTEGER_KINDS else "numbers"
+        raise TypeError(f"invalid {_shown(a)} for {space}: its actions are {want}, got dtype {a.dtype}")
+    if a.shape != (n, *space.shape):
+        if a.ndim and len(a) == 1:  # the single env's action (or a batch of one)
+            raise ValueError(f"invalid {_shown(a)} for {space}: an action has shape {space.shape}, "
+                             f"got shape {a.shape[1:]}")
+        raise ValueError(f"expected {n} actions of {space} (shape {(n, *space.shape)}), got shape {a.shape}")
+    if a.dtype.kind == "f" and not _all_finite(a):
+        bad = int(np.flatnonzero(~np.isfinite(a.reshape(n, -1)).all(axis=1))[0])
+        raise ValueError(f"invalid {_shown(a, bad)} for {space}: NaN and infinite values are not actions")
+    return a
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """Whether every value of float array ``a`` is finite; Python's loop beats two NumPy calls on
+    the few values of a usual batch (0.2 against 1 µs for one env), NumPy wins on large ones."""
+    if a.size <= _PYTHON_CHECK_SIZE:
+        return all(map(math.isfinite, a.ravel().tolist()))
+    return bool(np.isfinite(a).all())
+
+
+def _shown(a: np.ndarray, i: int | None = None) -> str:
+    """How an error names the action: the single env's action itself, instance ``i``'s of a batch, or
+    the batch (``tolist`` of a slice works for every dtype, objects included)."""
+    if a.ndim and len(a) == 1:
+        return f"action {a[:1].tolist()[0]!r}"
+    if i is not None:
+        return f"action {a[i : i + 1].tolist()[0]!r} of instance {i}"
+    return f"actions {a.tolist()!r}" if a.size <= 12 else f"actions of shape {a.shape}"
 
 
 @dataclass(frozen=True)
@@ -48,15 +110,17 @@ class DiscreteActions:
     def __init__(self, cfg: ActionConfig, robot: RobotConfig, n: int) -> None:
         self.space = spaces.Discrete(6)
         self.table = discrete_wheel_table(robot.v_ref)
+        self.n = n
 
     def reset(self, i: int) -> None:
         """Discrete commands carry no memory between steps."""
 
     def wheels(self, actions: np.ndarray) -> np.ndarray:
-        a = np.asarray(actions, dtype=np.int64).reshape(-1)
+        a = check_actions(actions, self.space, self.n, _INTEGER_KINDS)
         listed = a.tolist()  # batches are small: Python's min/max beat two NumPy reductions
         if min(listed) < 0 or max(listed) > 5:
-            raise ValueError(f"discrete actions must be in 0..5, got {a}")
+            bad = next(i for i, x in enumerate(listed) if not 0 <= x <= 5)
+            raise ValueError(f"invalid {_shown(a, bad)} for {self.space}: actions are 0..5")
         return self.table.take(a, axis=0)
 
 
@@ -66,12 +130,13 @@ class ContinuousActions:
     def __init__(self, cfg: ActionConfig, robot: RobotConfig, n: int) -> None:
         self.space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.max_speed = min(cfg.max_speed, robot.v_max)
+        self.n = n
 
     def reset(self, i: int) -> None:
         """Continuous commands carry no memory between steps."""
 
     def wheels(self, actions: np.ndarray) -> np.ndarray:
-        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(-1, 2), -1.0, 1.0)
+        a = np.clip(check_actions(actions, self.space, self.n, _NUMBER_KINDS).astype(np.float64), -1.0, 1.0)
         steer = a[:, 0] * MAX_STEER_DEG
         speed = (a[:, 1] + 1.0) * 0.5 * self.max_speed
         left, right = wheel_speeds(steer, speed)
@@ -87,13 +152,15 @@ class InterpolatedActions:
         self.table = discrete_wheel_table(robot.v_ref)
         self.temperature = cfg.interpolation_temperature
         self.alpha = cfg.interpolation_smoothing
-        self.previous = np.full((n, 2), np.nan)
+        self.previous = np.full((n, 2), np.nan)  # NaN = no previous command (the first of an episode)
+        self.n = n
 
     def reset(self, i: int) -> None:
         self.previous[i] = np.nan
 
     def wheels(self, actions: np.ndarray) -> np.ndarray:
-        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(-1, 6), -1.0, 1.0) * self.temperature
+        a = check_actions(actions, self.space, self.n, _NUMBER_KINDS).astype(np.float64)
+        a = np.clip(a, -1.0, 1.0) * self.temperature
         w = np.exp(a - a.max(axis=1, keepdims=True))
         w /= w.sum(axis=1, keepdims=True)
         cmd = w @ self.table
@@ -109,4 +176,4 @@ ACTION_PARTS: dict[str, Callable] = {
     "interpolation": InterpolatedActions,
 }
 
-__all__ = ["ACTION_PARTS", "ACTION_STEER_DEG", "ActionConfig"]
+__all__ = ["ACTION_PARTS", "ACTION_STEER_DEG", "ActionConfig", "check_actions"]
