@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import re
 import types
 import typing
@@ -86,12 +87,35 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):  # NaN passes every range comparison; inf overflows what it scales
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected a string, got {value!r}")
         return value
     return value
+
+
+def require_finite(obj: Any, prefix: str = "") -> None:
+    """Check that every float field of dataclass ``obj``, nested dataclasses included, is finite.
+
+    :func:`from_dict` already refuses NaN and inf; this covers dataclasses built directly in Python.
+
+    Args:
+        obj: a dataclass instance.
+        prefix: dotted path of ``obj`` in error messages.
+
+    Raises:
+        ConfigError: naming the first NaN or infinite field (``robot.v_max: expected a finite number, got nan``).
+    """
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        where = f"{prefix}.{f.name}" if prefix else f.name
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            require_finite(value, where)
 
 
 def unknown_key_message(key: str, known: Iterable[str], prefix: str = "") -> str:

@@ -101,7 +101,11 @@ class ActionConfig:
         if self.mode not in ACTION_PARTS:
             raise ConfigError(f"action mode {self.mode!r} is not one of {sorted(ACTION_PARTS)}")
         if not 0.0 <= self.interpolation_smoothing < 1.0:
-            raise ConfigError("interpolation_smoothing must be in [0, 1)")
+            raise ConfigError(f"action.interpolation_smoothing={self.interpolation_smoothing!r} outside [0, 1)")
+        if not 0.0 < self.max_speed <= 50.0:  # NaN fails the comparison too
+            raise ConfigError(f"action.max_speed={self.max_speed!r} outside (0, 50]")
+        if not 0.0 < self.interpolation_temperature <= 1000.0:  # softmax weights stay finite: exp(≤ 2·1000) fits
+            raise ConfigError(f"action.interpolation_temperature={self.interpolation_temperature!r} outside (0, 1000]")
 
 
 class DiscreteActions:

@@ -6,7 +6,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from visnav.config import ConfigError, from_dict, unknown_key_message
+from visnav.config import ConfigError, from_dict, require_finite, unknown_key_message
 from visnav.envs.action import ActionConfig
 from visnav.envs.reward import RewardConfig
 from visnav.sim.camera import CameraConfig
@@ -43,6 +43,12 @@ class ScenarioOverrides:
     n_static: int | None = None
     n_dynamic: int | None = None
     tunnel: bool | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("n_static", "n_dynamic"):
+            value = getattr(self, name)
+            if value is not None and value < 0:
+                raise ConfigError(f"scenario.{name}={value} must not be negative")
 
 
 @dataclass(frozen=True)
@@ -93,6 +99,7 @@ class EnvConfig:
             raise ConfigError(f"lighting: {self.lighting!r} is not one of {sorted(LIGHTING_PRESETS)}")
         if self.split not in ("train", "test"):
             raise ConfigError(f"split: {self.split!r} is not 'train' or 'test'")
+        require_finite(self)  # a NaN setting would reach the simulator's state (sections built in Python)
 
     @property
     def weather_parameters(self) -> WeatherParameters:

@@ -41,30 +41,64 @@ class ScenarioSource(Protocol):
         ...
 
 
-class _WorldCache:
-    """LRU of generated worlds, so repeated instances (the suite, fixed seeds) skip generation.
+#: default byte bound of :data:`WORLD_CACHE`: the main suite's 200 test worlds (73.6 MiB) fit with room
+#: to spare, so repeated evaluations of the test split never regenerate a world.
+WORLD_CACHE_BYTES = 128 * 2**20
 
-    1,024 worlds hold the whole 1,000-instance suite: about 0.25 MB each (mostly the ground raster).
+
+class _WorldCache:
+    """LRU of generated worlds, bounded in bytes, so repeated instances skip generation.
+
+    What hits: the suite's instances (a ``VisNav-Suite-v0`` env draws from a fixed selection; the
+    evaluator walks it in order) and fixed seeds (``reset(seed=s)`` again). A procedural env's
+    draws almost never repeat (a fresh 31-bit seed per episode), so its worlds only pass through.
+    A world costs what its arrays hold (:attr:`World.nbytes`): measured with generation on one core,
+    0.22 MB straight or dense, 0.54 MB curve, 1.27 MB urban, 0.39 MB on average over the main suite,
+    against 2–3 ms to generate it again. Each process has its own cache, so with subprocess
+    vectorisation every worker holds up to ``max_bytes``.
+
+    A world is charged its size when it is stored and again on every hit (rendering a map adds a
+    cached ground image to ``world.meta``, 3 bytes per raster cell, counted from its next hit).
+
+    Args:
+        max_bytes: the bound on the bytes of the cached worlds; ``0`` caches nothing.
+
+    Attributes:
+        max_bytes: the bound (may be changed; it applies from the next :meth:`get`).
+        nbytes: the bytes of the worlds held now.
     """
 
-    def __init__(self, capacity: int = 1024) -> None:
-        self.capacity = capacity
+    def __init__(self, max_bytes: int = WORLD_CACHE_BYTES) -> None:
+        self.max_bytes = max_bytes
+        self.nbytes = 0
         self._items: OrderedDict[ScenarioSpec, World] = OrderedDict()
+        self._sizes: dict[ScenarioSpec, int] = {}
 
     def get(self, spec: ScenarioSpec) -> World:
+        """The world of ``spec``: the cached one, or a newly generated one (then cached)."""
         world = self._items.get(spec)
         if world is None:
             world = generate(spec)
             self._items[spec] = world
-            if len(self._items) > self.capacity:
-                self._items.popitem(last=False)
         else:
             self._items.move_to_end(spec)
+            self.nbytes -= self._sizes[spec]
+        size = world.nbytes
+        self._sizes[spec] = size
+        self.nbytes += size
+        while self.nbytes > self.max_bytes and self._items:  # evicts the world itself if it alone is too big
+            old, _ = self._items.popitem(last=False)
+            self.nbytes -= self._sizes.pop(old)
         return world
+
+    def __len__(self) -> int:
+        return len(self._items)
 
     def clear(self) -> None:
         """Forget every world (benchmarks of fresh resets start from an empty cache)."""
         self._items.clear()
+        self._sizes.clear()
+        self.nbytes = 0
 
 
 WORLD_CACHE = _WorldCache()

@@ -53,18 +53,32 @@ class RobotConfig:
     pedestrian_yield_gap: float = 0.8
 
     def __post_init__(self) -> None:
+        # every field has a closed range; NaN fails each comparison, so it is refused too
+        for name, (low, high) in _RANGES.items():
+            value = getattr(self, name)
+            if not low <= value <= high:
+                raise ConfigError(f"robot.{name}={value!r} outside [{low:g}, {high:g}]")
         if self.physics_hz < self.decision_hz:
-            raise ConfigError("physics_hz must be at least decision_hz")
-        if not 0.0 < self.battery_initial <= 1.0:
-            raise ConfigError(f"battery_initial={self.battery_initial} outside (0, 1]")
-        for name in ("radius", "track_width", "v_ref", "v_max", "wheel_tau", "max_accel", "goal_radius"):
-            if getattr(self, name) <= 0:
-                raise ConfigError(f"{name} must be positive")
+            raise ConfigError("robot.physics_hz must be at least robot.decision_hz")
+        if self.battery_initial == 0.0 or self.battery_min == 1.0:
+            raise ConfigError("robot.battery_initial must be positive and robot.battery_min below 1")
 
     def physics_vector(self) -> np.ndarray:
         """Parameter vector read by the compiled step kernel."""
         return K.pack_vector(self, _PHYSICS_COLUMNS, K.PHYS_COLS)
 
+
+#: the range of every field, wide enough for any real robot. The bounds keep the step finite and
+#: bounded: a track width near 0 would give an infinite yaw rate, a physics rate of 1e9 a step that
+#: never ends (physics ticks per decision = physics_hz / decision_hz).
+_RANGES = {
+    "radius": (0.01, 5.0), "track_width": (0.05, 5.0), "v_ref": (0.01, 20.0), "v_max": (0.01, 50.0),
+    "wheel_tau": (1e-3, 10.0), "max_accel": (1e-3, 100.0), "physics_hz": (1.0, 1000.0),
+    "decision_hz": (1.0, 1000.0), "battery_initial": (0.0, 1.0), "battery_drain_idle": (0.0, 1.0),
+    "battery_drain_per_mps": (0.0, 1.0), "battery_min": (0.0, 1.0), "goal_radius": (0.01, 10.0),
+    "proximity_distance": (0.0, 10.0), "proximity_time": (0.0, 60.0), "vehicle_yield_gap": (0.0, 50.0),
+    "pedestrian_yield_gap": (0.0, 50.0),
+}
 
 _PHYSICS_COLUMNS = {
     "radius": K.P_RADIUS, "track_width": K.P_TRACK, "v_ref": K.P_VREF, "v_max": K.P_VMAX, "wheel_tau": K.P_TAU,

@@ -88,6 +88,13 @@ class World:
     def route_length(self) -> float:
         return float(self.path[-1, 3])
 
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the world's arrays (the ground raster dominates), those cached in ``meta`` included."""
+        arrays = [self.path, self.obstacles, self.dynamics, self.raster, *self.roads, *self.tracks]
+        arrays += [v for v in self.meta.values() if isinstance(v, np.ndarray)]
+        return sum(a.nbytes for a in arrays)
+
 
 class WorldBatch:
     """N worlds in fixed-capacity arrays with a leading batch axis.
