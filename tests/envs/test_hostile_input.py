@@ -180,13 +180,14 @@ def _step_or_refuse(env, action, space) -> bool:
     sim = env.unwrapped.sim
     before = sim.robot.copy()
     try:
-        _, reward, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
     except (TypeError, ValueError) as e:
         assert str(space) in str(e), f"an unclear error for {action!r}: {e!r}"
         np.testing.assert_array_equal(sim.robot, before)
         return False
     assert np.all(np.isfinite(reward))
     assert_finite_state(env)
+    assert np.isfinite(obs["state"]).all()
     if isinstance(info, dict) and "pose" in info:
         assert all(math.isfinite(v) for v in info["pose"])
         assert all(math.isfinite(info[k]) for k in ("cte", "speed", "clearance", "battery"))
