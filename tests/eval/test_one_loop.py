@@ -10,10 +10,10 @@ import pytest
 
 from tests.eval.conftest import handmade_checkpoint
 from visnav.algos.config import CommonConfig
-from visnav.algos.envs import eval_env_kwargs
+from visnav.algos.envs import eval_env_kwargs, make_vector_env
 from visnav.algos.torch_base import decide, load_policy
 from visnav.cli import main
-from visnav.eval.metrics import aggregate_metrics
+from visnav.eval.metrics import aggregate_metrics, fault_events
 from visnav.eval.records import read_jsonl
 from visnav.eval.runner import (
     EVAL_SEED,
@@ -164,3 +164,17 @@ def test_training_time_evaluation_of_a_group_uses_the_groups_seeds_in_the_whole_
                      progress=False, max_steps=5)
     ids = [si.id for si in get_suite("sim", "test")]
     assert seeds == [t.extra["env_seed"] for t in group] == [EVAL_SEED + ids.index(t.scenario_id) for t in group]
+
+
+def test_a_robot_in_its_lane_on_an_empty_road_is_not_in_a_fault():
+    # The fault metric (|CTE| > 0.5 m or clearance < 1 m) is about obstacles: the lane centre is ~0.6 m from
+    # the kerb, so a clearance that counted kerbs put every episode in one fault from its first step that
+    # never recovered. On the empty straight road, driving straight, nothing is near.
+    env = make_vector_env("VisNav-Straight-v0", 1, {"width": 32, "height": 32})
+    (episode,) = run_batch(env, ActAgent(lambda obs: np.zeros(len(obs["state"]), dtype=np.int64)), [EVAL_SEED],
+                           max_steps=60)
+    trace = episode.trace
+    clearance = np.nan_to_num(np.asarray(trace.clearance, dtype=np.float64), nan=np.inf)
+    assert np.all(clearance >= 1.0)
+    assert np.max(np.abs(trace.cte)) < 0.5
+    assert fault_events(trace.time, trace.cte, trace.clearance) == []

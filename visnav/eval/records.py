@@ -130,8 +130,10 @@ class EpisodeTrace:
         speed: Forward speed, m/s.
         yaw_rate: Yaw rate, rad/s.
         cte: Signed cross-track error to the reference path, metres (+ = left of the path).
-        clearance: Centre-to-surface distance from the robot centre to the nearest obstacle or
-            kerb, metres (``inf`` or NaN when nothing is in range).
+        clearance: Centre-to-surface distance from the robot centre to the nearest obstacle,
+            static or moving, metres (``inf`` or NaN when nothing is in range). Kerbs are not
+            counted: a robot in the middle of its lane is ~0.6 m from one, and leaving the lane
+            shows in ``cte``.
         action: Action taken, ints in 0..5 (0 straight, 1 left 15°, 2 right 15°, 3 left 30°,
             4 right 30°, 5 brake).
         expert_action: The expert (classical planner) action for the same state, or -1 when

@@ -271,7 +271,7 @@ class _Recorder:
         self.pose[i] = (x, y)
         self.recorders[i].record_step(
             time=step["sim_time"], x=x, y=y, yaw=yaw, speed=step["speed"], yaw_rate=step["yaw_rate"],
-            cte=step["cte"], clearance=step["clearance"], action=int(decisions.actions[i]), reward=reward,
+            cte=step["cte"], clearance=step["obstacle_clearance"], action=int(decisions.actions[i]), reward=reward,
             route_progress=step["route_progress"], expert_action=label, value=decisions.value[i],
             decision_latency_s=decisions.latency[i], planning_latency_s=decisions.planning[i],
             obstacle_in_corridor=corridor)

@@ -109,7 +109,7 @@ def caption_frames(frames: list[np.ndarray], trace: EpisodeTrace) -> list[np.nda
 def showcase(traces: list[EpisodeTrace]) -> int:
     """The position in ``traces`` of an episode that shows the task: a success in a scene with obstacles,
     in daylight without rain or fog, on a dense-obstacle road, with the most decisions closer than
-    :data:`NEAR_M` to an obstacle or kerb (a close pass that ended well), preferred in that order; ties go
+    :data:`NEAR_M` to an obstacle (a close pass that ended well), preferred in that order; ties go
     to the first. With no success at all, the first episode."""
     def merit(trace: EpisodeTrace) -> tuple:
         instance = find_instance(trace.scenario_id)
