@@ -15,6 +15,14 @@ import copy  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+# Property tests draw the same examples on every run, so CI cannot go red on a draw that no change
+# caused; `pytest --hypothesis-profile=explore` draws fresh ones (and keeps failures in the database)
+# when hunting for edge cases.
+settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("explore", max_examples=1000)
+settings.load_profile("ci")
 
 import visnav  # noqa: E402, F401
 from visnav.envs.nav_env import VisNavEnv  # noqa: E402

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from visnav.sim.geometry import (
@@ -91,6 +91,8 @@ def test_point_box_distance_matches_boundary_sampling(px, py, yaw, hl, hw):
 def test_ray_circle_hit_lies_on_circle(angle, cx, cy, r):
     dx, dy = math.cos(angle), math.sin(angle)
     t = ray_circle(0.0, 0.0, dx, dy, cx, cy, r)
+    # an origin on the circle itself (within rounding) may count as inside or as a hit at t ≈ 0
+    assume(abs(math.hypot(cx, cy) - r) > 1e-9)
     inside = math.hypot(cx, cy) <= r
     if inside:
         assert t == math.inf
