@@ -64,6 +64,20 @@ def test_ppo_value_is_the_critic(runs):
     env.close()
 
 
+def test_sac_value_is_the_critic_at_the_actors_mean(runs):
+    agent = visnav.load_agent(runs["sac"])
+    obs, _ = gym.make("VisNav-Straight-v0", **agent.env_kwargs).reset(seed=0)
+    values = []
+    for seed in (1, 2):  # the value must not depend on the global RNG (a sampled action would)
+        torch.manual_seed(seed)
+        values.append(agent.value(obs))
+    with torch.no_grad():
+        tensor, _ = agent.policy.obs_to_tensor(obs)
+        mean = agent.policy.actor(tensor, deterministic=True)
+        expected = float(torch.cat(agent.policy.critic(tensor, mean), dim=1).min())
+    assert values == [pytest.approx(expected, abs=1e-6)] * 2
+
+
 def test_evaluate_cli_takes_an_sb3_checkpoint(runs, capsys):
     capsys.readouterr()
     assert main(["evaluate", "--checkpoint", str(runs["dqn"]), "--suite", "sim", "--split", "test",

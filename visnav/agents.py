@@ -239,7 +239,9 @@ class SB3Agent:
                 return float(policy.predict_values(tensor).reshape(-1)[0])
             if self.algo == "dqn":
                 return float(policy.q_net(tensor).max(dim=1).values[0])
-            action = policy.actor(tensor)
+            # SAC's actor samples unless told otherwise: μ(s) is its mean, and the value must not depend
+            # on the global RNG (it made the records of a run depend on what else the process had run)
+            action = policy.actor(tensor, deterministic=True) if self.algo == "sac" else policy.actor(tensor)
             q_values = torch.cat(policy.critic(tensor, action), dim=1)
             return float(q_values.min(dim=1).values[0])
 

@@ -4,6 +4,10 @@ per-episode records, and resume (a second run on the same folder changes nothing
 from __future__ import annotations
 
 import hashlib
+import importlib.util
+import json
+import shutil
+import tempfile
 import time
 from pathlib import Path
 
@@ -97,3 +101,63 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
     assert main(["reproduce", "--preset", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("error:") for line in err)
+
+
+@pytest.fixture
+def short_tmp():
+    """A folder with a short path, removed after the test: Ray's sockets lie ~70 characters below its temporary
+    folder (at most 107 bytes), too deep under pytest's tmp_path."""
+    folder = Path(tempfile.mkdtemp(prefix="vt-", dir="/tmp"))
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+MEASURED = ("_ms", "_mb")
+"""Table columns (and comparison metrics) that are this machine's clock and memory: differ between any two runs."""
+MEASURED_FIELDS = ("decision_latency_s", "planning_latency_s")
+
+
+def comparable_tables(out: Path) -> dict[str, str]:
+    tables = {}
+    for csv in sorted((out / "tables").glob("*.csv")):
+        frame = pd.read_csv(csv)
+        frame = frame[[c for c in frame.columns if not c.endswith(MEASURED)]]
+        if "metric" in frame.columns:
+            frame = frame[~frame["metric"].astype(str).str.endswith(MEASURED)]
+        tables[csv.name] = frame.to_csv(index=False)
+    return tables
+
+
+def comparable_records(out: Path) -> dict[str, list[dict]]:
+    return {str(p.relative_to(out)): [{k: v for k, v in json.loads(t.to_json()).items() if k not in MEASURED_FIELDS}
+                                      for t in read_jsonl(p)]
+            for p in sorted((out / "records").rglob("*.jsonl"))}
+
+
+def test_ray_run_gives_the_same_tables_and_a_rerun_skips_it_all(smoke, tmp_path, short_tmp, monkeypatch):
+    if importlib.util.find_spec("ray") is None:
+        pytest.skip("needs ray")
+    psutil = pytest.importorskip("psutil")
+    out, _ = smoke
+    temp = short_tmp
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))  # where the local Ray instance keeps its files
+    distributed = tmp_path / "ray"
+    assert main(["reproduce", "--preset", "smoke", "--out", str(distributed), "--no-progress", "--ray"]) == 0
+    assert comparable_tables(distributed) == comparable_tables(out)
+    assert comparable_records(distributed) == comparable_records(out)
+    assert sorted(snapshot(distributed)) == sorted(snapshot(out))  # the same files: figures, GIFs, report
+    before = snapshot(distributed)
+    assert main(["reproduce", "--preset", "smoke", "--out", str(distributed), "--no-progress", "--ray"]) == 0
+    assert snapshot(distributed) == before
+    assert not list(temp.glob("visnav-ray-*"))  # its temporary folder removed
+    deadline = time.monotonic() + 20
+    while (left := [p.pid for p in psutil.process_iter() if _names(p, temp)]) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not left, "Ray processes of the run are still there"
+
+
+def _names(proc, folder: Path) -> bool:
+    try:
+        return str(folder) in " ".join(proc.cmdline())
+    except Exception:  # noqa: BLE001 - gone, or not ours to read
+        return False

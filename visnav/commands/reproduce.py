@@ -3,6 +3,8 @@
     visnav reproduce --preset main  --out runs/main          # the main job (= visnav demo)
     visnav reproduce --preset smoke --out runs/repro_smoke
     visnav reproduce --preset quick --out runs/repro_quick --seeds 0,1,2
+    visnav reproduce --preset quick --out runs/repro_quick --ray             # stages as Ray tasks, all CPUs
+    visnav reproduce --preset full  --out /shared/runs/full --ray HEAD:6379  # on a running Ray cluster
 
 The paper's presets write ``OUT/report.md`` with Tables 2–10 (CSV + Markdown), Figs 8–12 (PNG) and
 one episode GIF per suite; ``main`` writes the main job's report. Running it again on the same
@@ -12,6 +14,7 @@ one episode GIF per suite; ``main`` writes the main job's report. Running it aga
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -23,17 +26,33 @@ from visnav.reproduce.presets import PRESETS, STAGES, MainJob, Preset
 
 
 def run_and_print(preset: Preset | MainJob, out: str | Path, progress: bool = True,
-                  stages: Sequence[str] | None = None) -> Mapping[str, Any]:
+                  stages: Sequence[str] | None = None, ray: str | bool | None = None) -> Mapping[str, Any]:
     """Runs ``preset`` into ``out`` (stage lines on stderr unless ``progress`` is off), then prints each
-    agent's success rate of the main job's summary, where the report is and how long this took."""
+    agent's success rate of the main job's summary, where the report is and how long this took.
+
+    ``ray`` runs the stages as Ray tasks (``True``: a local instance for this run; a string: that cluster).
+
+    Raises:
+        CLIError: Ray is not installed or the cluster cannot be reached; stages failed (all are named; the
+            others have run, and a rerun redoes only the failed ones).
+    """
     # lazy: the pipeline imports torch, pandas and matplotlib (seconds), which building the CLI (every
     # verb, --help) should not pay for
+    from visnav.reproduce.pipeline import StagesFailed
     from visnav.reproduce.run import run_preset
 
+    # whether Ray is installed, without importing it: the pool sets Ray's auth environment before the import
+    if ray and importlib.util.find_spec("ray") is None:
+        raise CLIError("--ray needs Ray: pip install 'visnav[ray]'")
     started = time.perf_counter()
-    with writing_to("--out", out):  # a file in the way, a place that cannot be written, a full disk
-        result = run_preset(preset, out, progress=progress, stages=stages,
-                            log=(lambda line: print(line, file=sys.stderr, flush=True)) if progress else None)
+    try:
+        with writing_to("--out", out):  # a file in the way, a place that cannot be written, a full disk
+            result = run_preset(preset, out, progress=progress, stages=stages, ray=ray,
+                                log=(lambda line: print(line, file=sys.stderr, flush=True)) if progress else None)
+    except StagesFailed as exc:
+        raise CLIError(f"{exc}; rerun the same command to redo them") from exc
+    except ConnectionError as exc:  # ray.init on an address where no cluster answers
+        raise CLIError(f"--ray {ray}: {exc}") from exc
     for key, value in result["summary"].items():
         print(f"{key.removesuffix('_nsr'):16s} NSR {value:5.1f} %  (sim suite, test split)")
     print(f"report: {result['report']}  ({(time.perf_counter() - started) / 60:.1f} min)")
@@ -52,7 +71,7 @@ def _run(args: argparse.Namespace) -> None:
         unknown = [s for s in stages if s not in STAGES]
         if unknown:
             raise CLIError(f"--stages: unknown {', '.join(unknown)} (choose from {', '.join(STAGES)})")
-    run_and_print(preset, args.out, progress=not args.no_progress, stages=stages)
+    run_and_print(preset, args.out, progress=not args.no_progress, stages=stages, ray=args.ray)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -72,4 +91,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stages", help=f"comma-separated subset of the stages {','.join(STAGES)} (later stages read "
                                     "what earlier ones wrote)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars or stage lines on stderr")
+    p.add_argument("--ray", nargs="?", const=True, default=None, metavar="ADDR",
+                   help="run the trainings and evaluations as Ray tasks, one CPU each: without ADDR on a Ray "
+                        "instance of this machine (its CPUs, 127.0.0.1, no dashboard, stopped at exit); with "
+                        "ADDR (HOST:PORT of `ray start --head`) on that cluster, whose nodes must see OUT at the "
+                        "same path. The outputs are those of the run without --ray")
     p.set_defaults(func=_run)

@@ -99,7 +99,7 @@ def plan(preset: Preset, out: str | Path) -> list[Stage]:
                                                  preset.rss_variants),
         outputs=(out / "resources.json",),
         inputs={"runs": preset.latency_runs, "torch_rss": preset.rss_variants, "extra": extra_digests},
-        needs=tuple(train_name(v, first) for v in preset.variants)))
+        needs=tuple(train_name(v, first) for v in preset.variants), exclusive=True))
 
     stages.append(Stage(
         "tables", lambda: S.write_tables(S.build_tables(S.load_records(out), _resources(out)), out / "tables"),

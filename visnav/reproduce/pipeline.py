@@ -16,6 +16,12 @@ runs of its needs are those recorded and every output exists; it is then skipped
 
 Stages write their outputs atomically, so an output that exists is complete. The time of every
 stage that ran is kept in ``OUT/timings.json``; a rerun in which nothing changed writes no file.
+
+Given a :class:`Pool` (``visnav reproduce --ray``: :class:`visnav.reproduce.distributed.RayPool`), the
+same rule is applied to each stage as soon as the stages it needs have ended, and the stages to run
+go to the pool, so independent ones (trainings × seeds, evaluations) run at the same time. A stage
+that fails there does not stop the others: the stages that need it are not run, and once nothing
+else can run, :class:`StagesFailed` names them all; a rerun redoes only those.
 """
 
 from __future__ import annotations
@@ -28,13 +34,37 @@ import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import visnav
 from visnav.util import atomic_write_text
 
 INPUTS_FILE = "stage_inputs.json"
 TIMINGS_FILE = "timings.json"
+
+
+class Pool(Protocol):
+    """Where :func:`run_stages` runs stages concurrently (:class:`visnav.reproduce.distributed.RayPool`)."""
+
+    def submit(self, name: str, fn: Callable[[], Any], exclusive: bool = False) -> None:
+        """Starts ``fn``, alone on its machine when ``exclusive``."""
+
+    def pending(self) -> int:
+        """How many started stages have not been returned by :meth:`finished`."""
+
+    def finished(self) -> list[tuple[str, float | None, BaseException | None]]:
+        """Waits a little; ``(name, seconds, None)`` or ``(name, None, error)`` of each stage that ended."""
+
+
+class StagesFailed(RuntimeError):
+    """Stages that failed in a :class:`Pool` (``failed``: name -> error) and those not run because they need one
+    (``blocked``)."""
+
+    def __init__(self, failed: Mapping[str, BaseException], blocked: Sequence[str]) -> None:
+        self.failed, self.blocked = dict(failed), list(blocked)
+        lines = [f"{name}: {type(exc).__name__}: {exc}".splitlines()[0] for name, exc in self.failed.items()]
+        more = f"; not run, as they need a failed stage: {', '.join(self.blocked)}" if self.blocked else ""
+        super().__init__(f"{len(self.failed)} stage(s) failed: {'; '.join(lines)}{more}")
 
 
 @dataclass(frozen=True)
@@ -53,6 +83,7 @@ class Stage:
             outputs when the fingerprint changes.
         summary: one line on what the finished outputs say (an evaluation's success rate), read from
             them; logged as soon as the stage finishes, and for a stage a rerun skips.
+        exclusive: run alone on its machine when stages run concurrently (a stage that measures times).
     """
 
     name: str
@@ -62,6 +93,7 @@ class Stage:
     needs: tuple[str, ...] = ()
     workspace: tuple[Path, ...] = field(default_factory=tuple)
     summary: Callable[[], str] | None = None
+    exclusive: bool = False
 
     @property
     def group(self) -> str:
@@ -110,7 +142,7 @@ def _remove(path: Path) -> None:
 
 
 def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] | None = None,
-               log: Callable[[str], None] | None = None) -> dict[str, float]:
+               log: Callable[[str], None] | None = None, pool: Pool | None = None) -> dict[str, float]:
     """Runs the stages of one job in ``out`` by the caching rule of the module docstring.
 
     Args:
@@ -119,9 +151,13 @@ def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] |
         groups: run only the stages of these groups (default: all); the others keep their outputs.
         log: receives one line before and after each stage that runs (with its ``summary``), one with the
             ``summary`` of each skipped stage that has one, and a count of those skipped.
+        pool: run the stages there, each as soon as those it needs have ended (default: one after another here).
 
     Returns:
         ``{stage name: wall seconds}`` of the stages that ran.
+
+    Raises:
+        StagesFailed: with a ``pool``, once every stage that could run has ended, if any failed.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -136,6 +172,9 @@ def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] |
 
     def save() -> None:
         atomic_write_text(out / INPUTS_FILE, json.dumps(recorded, indent=1, sort_keys=True))
+
+    if pool is not None:
+        return _run_in_pool(out, chosen, prints, recorded, save, say, pool)
 
     for i, stage in enumerate(chosen, 1):
         now = {"inputs": prints[stage.name], "made_from": {n: recorded.get(n, {}).get("done") for n in stage.needs}}
@@ -169,6 +208,80 @@ def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] |
         atomic_write_text(out / TIMINGS_FILE, json.dumps({**_read_json(out / TIMINGS_FILE), **seconds}, indent=1))
     if skipped:
         say(f"{skipped} of {len(chosen)} stages done before with the same inputs: skipped")
+    return seconds
+
+
+def _run_in_pool(out: Path, chosen: Sequence[Stage], prints: Mapping[str, str], recorded: dict[str, dict[str, Any]],
+                 save: Callable[[], None], say: Callable[[str], None], pool: Pool) -> dict[str, float]:
+    """:func:`run_stages` with a pool: the same rule and records, each stage decided once its needs have ended."""
+    index = {s.name: i for i, s in enumerate(chosen, 1)}
+    waiting = list(chosen)
+    ended: set[str] = set()  # ran or skipped; a need outside ``chosen`` is taken as it is on disk
+    failed: dict[str, BaseException] = {}
+    blocked: list[str] = []
+    running: dict[str, tuple[Stage, dict[str, Any]]] = {}
+    seconds: dict[str, float] = {}
+    skipped = 0
+    n = len(chosen)
+
+    def settled(need: str) -> bool:
+        return need not in index or need in ended
+
+    while waiting or running:
+        for stage in list(waiting):
+            if any(need in failed or need in blocked for need in stage.needs):
+                waiting.remove(stage)
+                blocked.append(stage.name)
+                say(f"[{index[stage.name]}/{n}] {stage.name}: not run, it needs a stage that failed")
+                continue
+            if not all(settled(need) for need in stage.needs):
+                continue
+            waiting.remove(stage)
+            now = {"inputs": prints[stage.name],
+                   "made_from": {k: recorded.get(k, {}).get("done") for k in stage.needs}}
+            before = recorded.get(stage.name, {})
+            same = all(before.get(k) == v for k, v in now.items())
+            if same and before.get("done") and all(p.exists() for p in stage.outputs):
+                skipped += 1
+                ended.add(stage.name)
+                if stage.summary is not None:
+                    say(f"[{index[stage.name]}/{n}] {stage.name}: stored, made from the same inputs: {stage.summary()}")
+                continue
+            if not same:
+                stale = [p for p in (*stage.outputs, *stage.workspace) if p.exists()]
+                if stale:
+                    say(f"{stage.name}: made from other inputs, redoing it")
+                for path in stale:
+                    _remove(path)
+                recorded[stage.name] = {**now, "done": None}
+                save()
+            say(f"[{index[stage.name]}/{n}] {stage.name} ...")
+            pool.submit(stage.name, stage.run, stage.exclusive)
+            running[stage.name] = (stage, now)
+        if not running:
+            continue  # everything left waits on a stage that just failed or was skipped: decided next round
+        for name, took, error in pool.finished():
+            stage, now = running.pop(name)
+            missing = [str(p) for p in stage.outputs if not p.exists()]
+            if error is None and missing:
+                error = RuntimeError(f"stage {name} finished without writing {missing}")
+            if error is not None:
+                failed[name] = error
+                first = (str(error).splitlines() or [""])[0]
+                say(f"[{index[name]}/{n}] {name}: FAILED: {type(error).__name__}: {first}")
+                continue
+            seconds[name] = round(float(took or 0.0), 2)
+            recorded[name] = {**now, "done": uuid.uuid4().hex}
+            save()
+            ended.add(name)
+            said = f": {stage.summary()}" if stage.summary is not None else ""
+            say(f"[{index[name]}/{n}] {name}: {seconds[name]:.1f} s{said}")
+            atomic_write_text(out / TIMINGS_FILE, json.dumps({**_read_json(out / TIMINGS_FILE), name: seconds[name]},
+                                                             indent=1))
+    if skipped:
+        say(f"{skipped} of {n} stages done before with the same inputs: skipped")
+    if failed:
+        raise StagesFailed(failed, blocked)
     return seconds
 
 
