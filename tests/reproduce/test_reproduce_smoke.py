@@ -145,7 +145,11 @@ def test_ray_run_gives_the_same_tables_and_a_rerun_skips_it_all(smoke, tmp_path,
     assert main(["reproduce", "--preset", "smoke", "--out", str(distributed), "--no-progress", "--ray"]) == 0
     assert comparable_tables(distributed) == comparable_tables(out)
     assert comparable_records(distributed) == comparable_records(out)
-    assert sorted(snapshot(distributed)) == sorted(snapshot(out))  # the same files: figures, GIFs, report
+    # the same files: figures, GIFs, report (TensorBoard names its event files after the clock and process)
+    def files(root: Path) -> list[str]:
+        return [p for p in snapshot(root) if "tfevents" not in p]
+
+    assert files(distributed) == files(out)
     before = snapshot(distributed)
     assert main(["reproduce", "--preset", "smoke", "--out", str(distributed), "--no-progress", "--ray"]) == 0
     assert snapshot(distributed) == before
