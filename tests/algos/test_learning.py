@@ -19,7 +19,7 @@ STRAIGHT = dict(env_id="VisNav-Straight-v0", env_kwargs=FAST_ENV, total_steps=ST
                 learning_rate=5e-4, reward_scale=0.01, eval_every=20_000, eval_episodes=32,
                 torch_threads=1, progress=False, checkpoint_every=0)
 #: the straight-road claim is the median over these training seeds: 8 of the 9 seeds tried (1-9, 2026-12-19)
-#: reach 94-100 %, seed 4 stays at 6 %, so one seed alone passes or fails by luck (or by a CPU's rounding)
+#: reach 90 % or more, seed 4 stays at 6 %, so one seed alone passes or fails by luck (or by a CPU's rounding)
 STRAIGHT_SEEDS = (1, 2, 3)
 
 
