@@ -7,7 +7,6 @@ from __future__ import annotations
 import importlib.util
 import operator
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -23,16 +22,6 @@ from visnav.reproduce.pipeline import INPUTS_FILE, Stage, StagesFailed, run_stag
 psutil = pytest.importorskip("psutil")
 if importlib.util.find_spec("ray") is None:  # not imported here: the command imports it as a user's run does
     pytest.skip("needs ray", allow_module_level=True)
-
-
-
-@pytest.fixture
-def short_tmp():
-    """A folder with a short path, removed after the test: Ray's sockets lie ~70 characters below its temporary
-    folder (at most 107 bytes), too deep under pytest's tmp_path."""
-    folder = Path(tempfile.mkdtemp(prefix="vt-", dir="/tmp"))
-    yield folder
-    shutil.rmtree(folder, ignore_errors=True)
 
 
 def ray_daemons(*folders: Path) -> list[str]:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import json
-import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -101,15 +100,6 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
     assert main(["reproduce", "--preset", "nope", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("error:") for line in err)
-
-
-@pytest.fixture
-def short_tmp():
-    """A folder with a short path, removed after the test: Ray's sockets lie ~70 characters below its temporary
-    folder (at most 107 bytes), too deep under pytest's tmp_path."""
-    folder = Path(tempfile.mkdtemp(prefix="vt-", dir="/tmp"))
-    yield folder
-    shutil.rmtree(folder, ignore_errors=True)
 
 
 MEASURED = ("_ms", "_mb")

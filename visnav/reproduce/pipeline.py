@@ -141,6 +141,68 @@ def _remove(path: Path) -> None:
         path.unlink()
 
 
+class _Ledger:
+    """The caching rule's records in a job's folder: whether a stage is stored, and what each run leaves.
+
+    Both ways of running stages (here, one after another, or in a pool) decide and record through it.
+    """
+
+    def __init__(self, out: Path, stages: Sequence[Stage], say: Callable[[str], None]) -> None:
+        self.out = out
+        self.say = say
+        self.prints = fingerprints(stages)
+        # an entry in another form (a folder written by an older visnav) counts as never recorded
+        self.recorded: dict[str, dict[str, Any]] = {k: v for k, v in _read_json(out / INPUTS_FILE).items()
+                                                    if isinstance(v, dict)}
+        self.skipped = 0
+
+    def _save(self) -> None:
+        atomic_write_text(self.out / INPUTS_FILE, json.dumps(self.recorded, indent=1, sort_keys=True))
+
+    def prepare(self, stage: Stage, label: str) -> dict[str, Any] | None:
+        """``None`` when ``stage`` is stored (counted and said); else its record-to-be, with the outputs of
+        other inputs removed and the stage recorded as begun."""
+        now = {"inputs": self.prints[stage.name],
+               "made_from": {n: self.recorded.get(n, {}).get("done") for n in stage.needs}}
+        before = self.recorded.get(stage.name, {})
+        same = all(before.get(k) == v for k, v in now.items())
+        if same and before.get("done") and all(p.exists() for p in stage.outputs):
+            self.skipped += 1
+            if stage.summary is not None:
+                self.say(f"{label} {stage.name}: stored, made from the same inputs: {stage.summary()}")
+            return None
+        if not same:
+            stale = [p for p in (*stage.outputs, *stage.workspace) if p.exists()]
+            if stale:
+                self.say(f"{stage.name}: made from other inputs, redoing it")
+            for path in stale:
+                _remove(path)
+            # recorded before it runs: an interrupted stage is resumed next time, not wiped again
+            self.recorded[stage.name] = {**now, "done": None}
+            self._save()
+        self.say(f"{label} {stage.name} ...")
+        return now
+
+    @staticmethod
+    def missing_outputs(stage: Stage) -> Exception | None:
+        """The error of a stage that ended without writing all its outputs (``None`` when it wrote them)."""
+        missing = [str(p) for p in stage.outputs if not p.exists()]
+        return RuntimeError(f"stage {stage.name} finished without writing {missing}") if missing else None
+
+    def done(self, stage: Stage, label: str, now: dict[str, Any], seconds: float) -> None:
+        """Records a run of ``stage`` that took ``seconds`` (a new run: the stages that read it are redone)."""
+        self.recorded[stage.name] = {**now, "done": uuid.uuid4().hex}
+        self._save()
+        said = f": {stage.summary()}" if stage.summary is not None else ""
+        self.say(f"{label} {stage.name}: {seconds:.1f} s{said}")
+        atomic_write_text(self.out / TIMINGS_FILE,
+                          json.dumps({**_read_json(self.out / TIMINGS_FILE), stage.name: seconds}, indent=1))
+
+    def report_skipped(self, n: int) -> None:
+        if self.skipped:
+            self.say(f"{self.skipped} of {n} stages done before with the same inputs: skipped")
+
+
 def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] | None = None,
                log: Callable[[str], None] | None = None, pool: Pool | None = None) -> dict[str, float]:
     """Runs the stages of one job in ``out`` by the caching rule of the module docstring.
@@ -161,125 +223,72 @@ def run_stages(out: str | Path, stages: Sequence[Stage], groups: Sequence[str] |
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    say = log or (lambda line: None)
-    prints = fingerprints(stages)
-    # an entry in another form (a folder written by an older visnav) counts as never recorded
-    recorded: dict[str, dict[str, Any]] = {k: v for k, v in _read_json(out / INPUTS_FILE).items()
-                                           if isinstance(v, dict)}
+    ledger = _Ledger(out, stages, log or (lambda line: None))
     chosen = [s for s in stages if groups is None or s.group in groups]
-    seconds: dict[str, float] = {}
-    skipped = 0
-
-    def save() -> None:
-        atomic_write_text(out / INPUTS_FILE, json.dumps(recorded, indent=1, sort_keys=True))
-
     if pool is not None:
-        return _run_in_pool(out, chosen, prints, recorded, save, say, pool)
+        return _run_in_pool(ledger, chosen, pool)
 
+    seconds: dict[str, float] = {}
     for i, stage in enumerate(chosen, 1):
-        now = {"inputs": prints[stage.name], "made_from": {n: recorded.get(n, {}).get("done") for n in stage.needs}}
-        before = recorded.get(stage.name, {})
-        same = all(before.get(k) == v for k, v in now.items())
-        if same and before.get("done") and all(p.exists() for p in stage.outputs):
-            skipped += 1
-            if stage.summary is not None:
-                say(f"[{i}/{len(chosen)}] {stage.name}: stored, made from the same inputs: {stage.summary()}")
+        label = f"[{i}/{len(chosen)}]"
+        now = ledger.prepare(stage, label)
+        if now is None:
             continue
-        if not same:
-            stale = [p for p in (*stage.outputs, *stage.workspace) if p.exists()]
-            if stale:
-                say(f"{stage.name}: made from other inputs, redoing it")
-            for path in stale:
-                _remove(path)
-            # recorded before it runs: an interrupted stage is resumed next time, not wiped again
-            recorded[stage.name] = {**now, "done": None}
-            save()
-        say(f"[{i}/{len(chosen)}] {stage.name} ...")
         start = time.perf_counter()
         stage.run()
-        missing = [str(p) for p in stage.outputs if not p.exists()]
-        if missing:
-            raise RuntimeError(f"stage {stage.name} finished without writing {missing}")
+        error = ledger.missing_outputs(stage)
+        if error is not None:
+            raise error
         seconds[stage.name] = round(time.perf_counter() - start, 2)
-        recorded[stage.name] = {**now, "done": uuid.uuid4().hex}  # a new run: the stages that read it are redone
-        save()
-        said = f": {stage.summary()}" if stage.summary is not None else ""
-        say(f"[{i}/{len(chosen)}] {stage.name}: {seconds[stage.name]:.1f} s{said}")
-        atomic_write_text(out / TIMINGS_FILE, json.dumps({**_read_json(out / TIMINGS_FILE), **seconds}, indent=1))
-    if skipped:
-        say(f"{skipped} of {len(chosen)} stages done before with the same inputs: skipped")
+        ledger.done(stage, label, now, seconds[stage.name])
+    ledger.report_skipped(len(chosen))
     return seconds
 
 
-def _run_in_pool(out: Path, chosen: Sequence[Stage], prints: Mapping[str, str], recorded: dict[str, dict[str, Any]],
-                 save: Callable[[], None], say: Callable[[str], None], pool: Pool) -> dict[str, float]:
+def _run_in_pool(ledger: _Ledger, chosen: Sequence[Stage], pool: Pool) -> dict[str, float]:
     """:func:`run_stages` with a pool: the same rule and records, each stage decided once its needs have ended."""
-    index = {s.name: i for i, s in enumerate(chosen, 1)}
+    n = len(chosen)
+    label = {s.name: f"[{i}/{n}]" for i, s in enumerate(chosen, 1)}
     waiting = list(chosen)
     ended: set[str] = set()  # ran or skipped; a need outside ``chosen`` is taken as it is on disk
     failed: dict[str, BaseException] = {}
     blocked: list[str] = []
     running: dict[str, tuple[Stage, dict[str, Any]]] = {}
     seconds: dict[str, float] = {}
-    skipped = 0
-    n = len(chosen)
 
     def settled(need: str) -> bool:
-        return need not in index or need in ended
+        return need not in label or need in ended
 
     while waiting or running:
         for stage in list(waiting):
             if any(need in failed or need in blocked for need in stage.needs):
                 waiting.remove(stage)
                 blocked.append(stage.name)
-                say(f"[{index[stage.name]}/{n}] {stage.name}: not run, it needs a stage that failed")
+                ledger.say(f"{label[stage.name]} {stage.name}: not run, it needs a stage that failed")
                 continue
             if not all(settled(need) for need in stage.needs):
                 continue
             waiting.remove(stage)
-            now = {"inputs": prints[stage.name],
-                   "made_from": {k: recorded.get(k, {}).get("done") for k in stage.needs}}
-            before = recorded.get(stage.name, {})
-            same = all(before.get(k) == v for k, v in now.items())
-            if same and before.get("done") and all(p.exists() for p in stage.outputs):
-                skipped += 1
+            now = ledger.prepare(stage, label[stage.name])
+            if now is None:
                 ended.add(stage.name)
-                if stage.summary is not None:
-                    say(f"[{index[stage.name]}/{n}] {stage.name}: stored, made from the same inputs: {stage.summary()}")
                 continue
-            if not same:
-                stale = [p for p in (*stage.outputs, *stage.workspace) if p.exists()]
-                if stale:
-                    say(f"{stage.name}: made from other inputs, redoing it")
-                for path in stale:
-                    _remove(path)
-                recorded[stage.name] = {**now, "done": None}
-                save()
-            say(f"[{index[stage.name]}/{n}] {stage.name} ...")
             pool.submit(stage.name, stage.run, stage.exclusive)
             running[stage.name] = (stage, now)
         if not running:
             continue  # everything left waits on a stage that just failed or was skipped: decided next round
         for name, took, error in pool.finished():
             stage, now = running.pop(name)
-            missing = [str(p) for p in stage.outputs if not p.exists()]
-            if error is None and missing:
-                error = RuntimeError(f"stage {name} finished without writing {missing}")
+            error = error if error is not None else ledger.missing_outputs(stage)
             if error is not None:
                 failed[name] = error
                 first = (str(error).splitlines() or [""])[0]
-                say(f"[{index[name]}/{n}] {name}: FAILED: {type(error).__name__}: {first}")
+                ledger.say(f"{label[name]} {name}: FAILED: {type(error).__name__}: {first}")
                 continue
             seconds[name] = round(float(took or 0.0), 2)
-            recorded[name] = {**now, "done": uuid.uuid4().hex}
-            save()
+            ledger.done(stage, label[name], now, seconds[name])
             ended.add(name)
-            said = f": {stage.summary()}" if stage.summary is not None else ""
-            say(f"[{index[name]}/{n}] {name}: {seconds[name]:.1f} s{said}")
-            atomic_write_text(out / TIMINGS_FILE, json.dumps({**_read_json(out / TIMINGS_FILE), name: seconds[name]},
-                                                             indent=1))
-    if skipped:
-        say(f"{skipped} of {n} stages done before with the same inputs: skipped")
+    ledger.report_skipped(n)
     if failed:
         raise StagesFailed(failed, blocked)
     return seconds
