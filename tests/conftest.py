@@ -12,6 +12,9 @@ for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMB
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import copy  # noqa: E402
+import shutil  # noqa: E402
+import tempfile  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -20,7 +23,7 @@ from hypothesis import settings  # noqa: E402
 # Property tests draw the same examples on every run, so CI cannot go red on a draw that no change
 # caused; `pytest --hypothesis-profile=explore` draws fresh ones (and keeps failures in the database)
 # when hunting for edge cases.
-settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("ci", derandomize=True, database=None, deadline=None)  # no timed asserts on a shared machine
 settings.register_profile("explore", max_examples=1000)
 settings.load_profile("ci")
 
@@ -79,3 +82,12 @@ def straight_checkpoint(tmp_path_factory):
     assert main(["train", "--algo", "improved-reinforce", "--env", "VisNav-Straight-v0", "--steps", "512", "--out",
                  str(out), "--set", "env_kwargs.width=32", "--set", "env_kwargs.height=32", "--no-progress"]) == 0
     return out
+
+
+@pytest.fixture
+def short_tmp():
+    """A folder with a short path, removed after the test: Ray's sockets lie ~70 characters below its temporary
+    folder (at most 107 bytes), too deep under pytest's tmp_path."""
+    folder = Path(tempfile.mkdtemp(prefix="vt-", dir="/tmp"))
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)

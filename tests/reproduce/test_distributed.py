@@ -17,39 +17,12 @@ from pathlib import Path
 
 import pytest
 
+from tests.ray_helpers import listening, ray_daemons, wait_gone
 from visnav.reproduce.pipeline import INPUTS_FILE, Stage, StagesFailed, run_stages
 
 psutil = pytest.importorskip("psutil")
 if importlib.util.find_spec("ray") is None:  # not imported here: the command imports it as a user's run does
     pytest.skip("needs ray", allow_module_level=True)
-
-
-def ray_daemons(*folders: Path) -> list[str]:
-    """Processes whose command line names one of ``folders`` (a Ray instance's temporary folder is in its
-    daemons' and workers' command lines; by name alone, another test's Ray instance would count)."""
-    found = []
-    for proc in psutil.process_iter(["pid", "name", "cmdline"]):
-        try:
-            name, cmd = proc.info["name"] or "", " ".join(proc.info["cmdline"] or ())
-        except (psutil.NoSuchProcess, psutil.AccessDenied):
-            continue
-        if proc.pid != os.getpid() and any(str(f) in cmd for f in folders):
-            found.append(f"{proc.pid} {name} {cmd[:120]}")
-    return found
-
-
-def listening(folder: Path) -> list:
-    """The listening sockets of the processes whose command line names ``folder``."""
-    pids = {int(entry.split()[0]) for entry in ray_daemons(folder)}
-    return [c for c in psutil.net_connections("inet") if c.status == psutil.CONN_LISTEN and c.pid in pids]
-
-
-def wait_gone(*folders: Path, timeout: float = 20.0) -> list[str]:
-    """The daemons still there after ``timeout`` seconds (Ray's shutdown ends them asynchronously)."""
-    deadline = time.monotonic() + timeout
-    while (left := ray_daemons(*folders)) and time.monotonic() < deadline:
-        time.sleep(0.2)
-    return left
 
 
 def writes(path: Path):
@@ -72,7 +45,7 @@ def test_stages_in_a_ray_pool_follow_the_caching_rule_and_report_failures(tmp_pa
               Stage("e", writes(out / "e"), (out / "e",), exclusive=True)]
     lines: list[str] = []
     with RayPool(num_cpus=2) as pool:
-        temp = Path(pool._temp)
+        temp = Path(pool.session._temp)
         assert temp.parent == short_tmp and temp.is_dir()
         with pytest.raises(StagesFailed) as info:
             run_stages(out, stages, log=lines.append, pool=pool)

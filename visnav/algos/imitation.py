@@ -16,7 +16,8 @@ photometric jitter (RAD-style augmentation, Laskin et al. 2020). After the warm 
 minibatch per update keeps an imitation *anchor* beside the policy gradient (DAPG-style,
 Rajeswaran et al. 2018).
 
-:class:`WarmStart` is what the trainer composes in; :class:`ImitationConfig` holds its options
+:class:`PlannerTargets` labels the states where the envs step; :class:`WarmStart` is what the trainer
+composes in (buffer, losses, replay); :class:`ImitationConfig` holds their options
 (the shipped recipe's values are the defaults; ``imitation_steps: 0`` turns it off). Labels need
 the privileged simulator state, so this works on visnav's native vector env only.
 """
@@ -193,30 +194,25 @@ class PhotometricJitter:
 
 
 class WarmStart:
-    """The warm start as the trainer uses it: labels during the rollout, the actor's loss, the replay.
+    """The warm start's learning side: the replay buffer, the actor's imitation loss, the replay and the anchor.
 
-    The trainer calls, per rollout step while :meth:`active`, :meth:`label` with the observation and the
-    actor's logits before stepping; per update, :meth:`actor_loss` in place of the policy-gradient term while
-    active and :meth:`anchor_loss` beside it afterwards; :meth:`replay` after the optimizer step.
+    Labels come from a :class:`PlannerTargets` on the process that steps the envs (the trainer's, or a rollout
+    worker's): the trainer passes each labelled step to :meth:`store`, uses :meth:`actor_loss` in place of the
+    policy-gradient term while :meth:`active`, :meth:`anchor_loss` beside it afterwards, and
+    :meth:`replayed_loss` (or :meth:`replay`) after the optimizer step.
 
     Args:
         cfg: the warm-start options.
-        envs: the training vector env (visnav's native one).
-        example: one batched observation (fixes the replay buffer's layout).
         n_actions: the number of discrete actions.
         max_grad_norm: gradient clipping of the replayed updates (the trainer's).
     """
 
-    def __init__(self, cfg: ImitationConfig, envs: Any, example: dict[str, np.ndarray], n_actions: int,
-                 max_grad_norm: float) -> None:
+    def __init__(self, cfg: ImitationConfig, n_actions: int, max_grad_norm: float) -> None:
         self.cfg = cfg
+        self.n_actions = n_actions
         self.max_grad_norm = max_grad_norm
-        self._targets: PlannerTargets | None = PlannerTargets(envs, cfg.imitation_temperature)
-        self.buffer = LabelledBuffer(cfg.imitation_buffer, example, n_actions)
+        self.buffer: LabelledBuffer | None = None  # laid out on the first stored batch
         self.jitter = PhotometricJitter(cfg.imitation_augment, cfg.imitation_rgb_dropout)
-        self._logits: list[torch.Tensor] = []
-        self._labels: list[np.ndarray] = []
-        self._soft: list[np.ndarray] = []
         self.stats: dict[str, float | torch.Tensor] = {}
         """The last update's figures (``losses/imitation_loss``, ``charts/planner_agreement``) for the log."""
 
@@ -224,52 +220,49 @@ class WarmStart:
         """Whether the actor imitates (instead of following the policy gradient) at env step ``step``."""
         return step < self.cfg.imitation_steps
 
-    def label(self, obs: dict[str, np.ndarray], logits: torch.Tensor) -> None:
-        """Labels the current states (before the env steps) and stores them for replay; keeps ``logits`` (with
-        their graph) for :meth:`actor_loss`."""
-        assert self._targets is not None, "label() after the warm start ended"
-        actions, targets = self._targets()
+    def store(self, obs: dict[str, np.ndarray], targets: np.ndarray) -> None:
+        """Keeps a batch of labelled states (batch-first arrays) for replay."""
+        if self.buffer is None:
+            self.buffer = LabelledBuffer(self.cfg.imitation_buffer, obs, self.n_actions)
         self.buffer.add(obs, targets)
-        self._logits.append(logits)
-        self._labels.append(actions)
-        self._soft.append(targets)
 
-    def actor_loss(self) -> torch.Tensor:
-        """The cross-entropy of this rollout's logits to its labels (consumes what :meth:`label` kept)."""
-        logits = torch.cat(self._logits)
-        soft = np.concatenate(self._soft)
-        loss = imitation_loss(logits, torch.from_numpy(soft))
-        agreement = (logits.argmax(1).numpy() == np.concatenate(self._labels)).mean()
+    def actor_loss(self, logits: torch.Tensor, targets: np.ndarray, labels: np.ndarray) -> torch.Tensor:
+        """The cross-entropy of a rollout's (M, A) logits to its (M, A) soft targets; ``labels`` are the (M,)
+        planner actions (for the agreement figure)."""
+        loss = imitation_loss(logits, torch.from_numpy(targets))
+        agreement = (logits.detach().argmax(1).numpy() == labels).mean()
         # the cross-entropy cannot fall below the targets' own entropy (near-ties keep it high); the KL
         # divergence to them is the part the actor can still learn
-        entropy = -(soft * np.log(np.clip(soft, 1e-30, None))).sum(axis=1).mean()
+        entropy = -(targets * np.log(np.clip(targets, 1e-30, None))).sum(axis=1).mean()
         self.stats = {"losses/imitation_loss": loss, "losses/imitation_kl": loss.item() - float(entropy),
                       "charts/planner_agreement": float(agreement)}
-        self._logits, self._labels, self._soft = [], [], []
         return loss
 
-    def _replayed_loss(self, policy: torch.nn.Module, rng: np.random.Generator) -> torch.Tensor:
+    def replayed_loss(self, policy: torch.nn.Module, rng: np.random.Generator) -> torch.Tensor | None:
+        """The cross-entropy on one replayed, jittered minibatch (None while the buffer is empty)."""
+        if self.buffer is None or self.buffer.size == 0:
+            return None
         obs, targets = self.buffer.sample(self.cfg.imitation_batch_size, rng)
         return imitation_loss(policy(self.jitter(obs, rng))[0], targets)
 
     def anchor_loss(self, policy: torch.nn.Module, rng: np.random.Generator) -> torch.Tensor | None:
         """``imitation_anchor_coef`` × the cross-entropy on one replayed minibatch (None when the coefficient
-        is 0)."""
+        is 0 or nothing is stored)."""
         if self.cfg.imitation_anchor_coef <= 0:
             return None
-        loss = self._replayed_loss(policy, rng)
+        loss = self.replayed_loss(policy, rng)
+        if loss is None:
+            return None
         self.stats = {"losses/imitation_loss": loss}
         return self.cfg.imitation_anchor_coef * loss
 
     def replay(self, policy: torch.nn.Module, optimizer: torch.optim.Optimizer, rng: np.random.Generator) -> None:
         """``imitation_updates`` clipped Adam steps on replayed, jittered minibatches."""
         for _ in range(self.cfg.imitation_updates):
-            loss = self._replayed_loss(policy, rng)
+            loss = self.replayed_loss(policy, rng)
+            if loss is None:
+                return
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
             optimizer.step()
-
-    def end(self) -> None:
-        """The warm start is over: frees the planners (the buffer stays for the anchor)."""
-        self._targets = None

@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -96,6 +97,10 @@ class RunLogger:
     def episode(self, ret: float, length: int, success: bool | None) -> None:
         """Adds one finished training episode (aggregated until the next :meth:`log_window`)."""
         self._episodes.append((ret, length, success))
+
+    def note(self, message: str) -> None:
+        """Prints one line on stderr (above the progress bar), e.g. that a rollout worker was replaced."""
+        tqdm.write(message, file=sys.stderr)
 
     def progress(self, step: int) -> None:
         """Moves the progress bar to ``step``."""

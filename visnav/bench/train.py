@@ -13,6 +13,11 @@ on 1 thread (the training default; see ``CommonConfig.torch_threads``).
 
 Each figure is steady state: env steps per wall-clock second after the first update (warm-up:
 JIT, allocator, oneDNN primitive caches), over whole rollout + update cycles.
+
+``--workers 1,2`` measures instead the shipped recipe (``visnav.pretrained.recipe_path()``: improved-reinforce
+with its planner-labelled warm start, which is what the recipe trains in for 90 % of its steps) in this
+process and with each number of rollout workers, in both worker modes; the ratios are to one worker of the
+same mode.
 """
 
 from __future__ import annotations
@@ -26,12 +31,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from stable_baselines3 import A2C, PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 from visnav.algos.envs import make_vector_env
 from visnav.algos.sb3_base import SB3VecEnv, silent_logger
+from visnav.config import load_yaml
+from visnav.pretrained import recipe_path
 from visnav.train import train
 
 ENV_ID = "VisNav-Straight-v0"
@@ -39,15 +47,78 @@ NUM_ENVS = 16
 TARGETS = {"ppo": 10.0, "a2c": 3.0}
 
 
-def _improved_reinforce(steps: int, threads: int) -> dict[str, Any]:
+def _steady_sps(steps: int, config: dict[str, Any] | None = None, **overrides: Any) -> tuple[float, int]:
+    """Env steps/s of an improved-reinforce run from the end of its first log window to its last one."""
     with tempfile.TemporaryDirectory() as tmp:
-        train("improved-reinforce", Path(tmp) / "run", env_id=ENV_ID, total_steps=steps, num_envs=NUM_ENVS,
-              eval_every=0, eval_episodes=1, checkpoint_every=0, log_every=max(steps // 10, 1),
-              torch_threads=threads, progress=False)
+        train("improved-reinforce", Path(tmp) / "run", config=config, total_steps=steps, eval_every=0, eval_episodes=1,
+              checkpoint_every=0, log_every=max(steps // 10, 1), progress=False, **overrides)
         with (Path(tmp) / "run" / "metrics.csv").open() as fh:
             rows = [(int(r["step"]), float(r["wall_time"])) for r in csv.DictReader(fh) if r["name"] == "charts/SPS"]
-    (s0, t0), (s1, t1) = rows[0], rows[-1]  # from the first log window's end to the last
-    return {"sps": (s1 - s0) / (t1 - t0), "steps": s1 - s0, "encoder": "paper_cnn", "n_steps": 5}
+    (s0, t0), (s1, t1) = rows[0], rows[-1]
+    return (s1 - s0) / (t1 - t0), s1 - s0
+
+
+def _improved_reinforce(steps: int, threads: int) -> dict[str, Any]:
+    sps, measured = _steady_sps(steps, env_id=ENV_ID, num_envs=NUM_ENVS, torch_threads=threads)
+    return {"sps": sps, "steps": measured, "encoder": "paper_cnn", "n_steps": 5}
+
+
+WORKERS_TARGET = 1.6
+"""``--workers 2`` against ``--workers 1``: the env-steps/s ratio to reach on 2 cores."""
+
+
+def run_workers(workers: list[int], steps: int = 16_000, modes: tuple[str, ...] = ("sync", "async"),
+                repeats: int = 3, json_output: bool = False) -> dict[str, Any]:
+    """Env-steps/s of the shipped recipe in this process and with each count of rollout workers.
+
+    The rows of one repeat run one after another (in-process, then each mode with each count), and the repeats
+    interleave, so a slow spell of a shared machine touches every row alike; figures are medians over the
+    repeats, and each ratio is the median of the repeats' own ratios to one worker of that mode.
+
+    Args:
+        workers: worker counts (each ≥ 1), e.g. ``[1, 2]``.
+        steps: env steps per measurement.
+        modes: worker modes to measure.
+        repeats: interleaved repeats.
+        json_output: only return the figures (the CLI prints them as JSON).
+    """
+    recipe = load_yaml(recipe_path())
+    cases = [(0, "in-process")] + [(n, mode) for mode in modes for n in workers]
+    measured: dict[tuple[int, str], list[float]] = {case: [] for case in cases}
+    for _ in range(repeats):
+        for n, mode in cases:
+            extra = {"workers": n, "worker_mode": mode} if n else {}
+            measured[(n, mode)].append(_steady_sps(steps, recipe, **extra)[0])
+    results: dict[str, Any] = {
+        "recipe": recipe_path().name, "env": f"{recipe['env_id']} {recipe.get('env_kwargs', {})}",
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}",
+        "date": dt.date.today().isoformat(), "steps": steps, "repeats": repeats, "rows": []}
+    for n, mode in cases:
+        row: dict[str, Any] = {"workers": n, "mode": mode, "sps": float(np.median(measured[(n, mode)])),
+                               "sps_each": measured[(n, mode)]}
+        if n > 1 and (1, mode) in measured:
+            ratios = [a / b for a, b in zip(measured[(n, mode)], measured[(1, mode)], strict=True)]
+            row.update(ratio_to_one_worker=float(np.median(ratios)), ratio_range=[min(ratios), max(ratios)])
+        results["rows"].append(row)
+    if not json_output:
+        print(workers_markdown(results))
+    return results
+
+
+def workers_markdown(results: dict[str, Any]) -> str:
+    """A Markdown table of :func:`run_workers`' figures."""
+    lines = [f"The shipped recipe ({results['recipe']}, {results['env']}), {results['steps']:,} env steps per row, "
+             f"median of {results['repeats']} interleaved repeats; {results['machine']}; {results['date']}.", "",
+             "| workers | mode | env-steps/s | ÷ one worker (range) | target |", "|---:|---|---:|---:|---:|"]
+    for row in results["rows"]:
+        ratio = row.get("ratio_to_one_worker")
+        shown = f"{ratio:.2f}× ({row['ratio_range'][0]:.2f}–{row['ratio_range'][1]:.2f})" if ratio else "—"
+        target = "—"
+        if ratio and row["workers"] == 2:
+            target = f"≥ {WORKERS_TARGET}× ({'met' if ratio >= WORKERS_TARGET else 'missed'})"
+        label = row["workers"] or "— (in-process)"
+        lines.append(f"| {label} | {row['mode']} | {row['sps']:,.0f} | {shown} | {target} |")
+    return "\n".join(lines)
 
 
 def _sb3(name: str, n_envs: int, rollouts: int, threads: int) -> dict[str, Any]:

@@ -56,12 +56,21 @@ count = int_range(1)
 seed = int_range(0)
 
 
-def seed_list(text: str) -> tuple[int, ...]:
-    """An argparse ``type``: comma-separated seeds, each an integer >= 0 (a preset itself refuses repeats)."""
-    seeds = tuple(seed(s.strip()) for s in text.split(",") if s.strip())
-    if not seeds:
-        raise argparse.ArgumentTypeError(f"expected comma-separated seeds, got {text!r}")
-    return seeds
+def _int_list(item: Callable[[str], int], what: str) -> Callable[[str], tuple[int, ...]]:
+    def parse(text: str) -> tuple[int, ...]:
+        values = tuple(item(s.strip()) for s in text.split(",") if s.strip())
+        if not values:
+            raise argparse.ArgumentTypeError(f"expected comma-separated {what}, got {text!r}")
+        return values
+
+    parse.__doc__ = f"An argparse ``type``: comma-separated {what}."
+    return parse
+
+
+#: comma-separated seeds, each an integer >= 0 (a preset itself refuses repeats)
+seed_list = _int_list(seed, "seeds")
+#: comma-separated counts, each an integer >= 1
+count_list = _int_list(count, "counts")
 
 
 def _related(name: Any, path: Path) -> Path | None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from visnav.commands import count, seed
+from visnav.commands import count, count_list, seed
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -24,7 +24,12 @@ def _run(args: argparse.Namespace) -> None:
     elif args.what == "train":
         from visnav.bench import train as bench_train
 
-        results = bench_train.run(steps=args.steps, json_output=args.json)
+        if args.workers:
+            modes = ("sync", "async") if args.worker_mode == "both" else (args.worker_mode,)
+            results = bench_train.run_workers(list(args.workers), steps=args.steps, modes=modes,
+                                              repeats=args.repeats, json_output=args.json)
+        else:
+            results = bench_train.run(steps=args.steps, json_output=args.json)
         if args.json:
             print(json.dumps(results, indent=2))
 
@@ -44,5 +49,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="env only: also measure git commit REV (in a temporary worktree) beside this checkout "
                         "and print the ratios")
     p.add_argument("--repeats", type=count, default=3,
-                   help="env only: interleaved repeats of the ViZDoom and --against comparisons (median)")
+                   help="env: interleaved repeats of the ViZDoom and --against comparisons; train --workers: of every "
+                        "row (medians)")
+    p.add_argument("--workers", type=count_list, metavar="N1,N2",
+                   help="train only: measure the shipped recipe in-process and with each of these numbers of "
+                        "rollout workers (Ray, local instance on 127.0.0.1) instead of the SB3 comparison")
+    p.add_argument("--worker-mode", choices=["sync", "async", "both"], default="both",
+                   help="train --workers only: which worker modes to measure")
     p.set_defaults(func=_run)

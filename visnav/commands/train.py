@@ -4,6 +4,7 @@
     visnav train --algo ppo --env CartPole-v1 --steps 100000 --out runs/ppo --set env_kwargs={}
     visnav train --algo improved-reinforce --out runs/ir --resume --steps 400000   # continue, extend
     visnav train --algo improved-reinforce --out runs/ir --resume-from runs/ir/checkpoints/step_000380000.json
+    visnav train --algo improved-reinforce --config configs/pretrained.yaml --workers 2 --out runs/ir_w2
 
 Precedence: the algorithm's defaults < ``--config FILE`` < ``--set KEY=VALUE`` < the named flags.
 With ``--resume`` the run's saved ``config.yaml`` replaces the defaults. When the newest checkpoint is
@@ -15,15 +16,19 @@ from __future__ import annotations
 import argparse
 import json
 
-from visnav.commands import count, int_range, parse_assignments, seed, writing_to
+from visnav.commands import CLIError, count, int_range, parse_assignments, seed, writing_to
 
 
 def _run(args: argparse.Namespace) -> None:
     from visnav.train import train
 
+    if (args.workers or args.worker_mode or args.ray_address) and args.algo != "improved-reinforce":
+        raise CLIError(f"--workers/--worker-mode/--ray-address: only improved-reinforce trains with rollout "
+                       f"workers, not {args.algo}")
     overrides = parse_assignments(args.set or [])
     flags = {"env_id": args.env, "total_steps": args.steps, "seed": args.seed, "num_envs": args.num_envs,
-             "eval_every": args.eval_every, "encoder": args.encoder}
+             "eval_every": args.eval_every, "encoder": args.encoder, "workers": args.workers,
+             "worker_mode": args.worker_mode, "ray_address": args.ray_address}
     overrides.update({k: v for k, v in flags.items() if v is not None})
     if args.no_progress:
         overrides["progress"] = False
@@ -59,6 +64,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--num-envs", type=count, help="parallel env instances")
     p.add_argument("--eval-every", type=int_range(0), help="greedy evaluation every N env steps (0: only at the end)")
     p.add_argument("--encoder", help="image encoder (paper_cnn, res_attn, res_attn_lite, transformer)")
+    p.add_argument("--workers", type=int_range(0), metavar="N",
+                   help="improved-reinforce: N rollout workers (Ray actors, one CPU each) step the --num-envs "
+                        "instances between them; without an address a local Ray instance on 127.0.0.1 is started "
+                        "and stopped (0: all in this process, Ray not imported)")
+    p.add_argument("--worker-mode", choices=["sync", "async"],
+                   help="with --workers: sync (each update gathers every worker's gradient; reproducible for a "
+                        "seed; the default) or async (workers never wait; the learner corrects stale rollouts "
+                        "with V-trace)")
+    p.add_argument("--ray-address", metavar="HOST:PORT",
+                   help="with --workers: join this Ray cluster (as `ray start --head` prints it) instead of "
+                        "starting one")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="any config field, value in YAML syntax; dotted keys reach into mappings "
                         "(e.g. --set env_kwargs.width=32); repeatable")
