@@ -101,3 +101,14 @@ decision_rule: argmax
 # With ``decision_rule: interpolation``: weight of the previous wheel command in the exponential smoothing of
 # the interpolated commands (0 = none, must be below 1).
 interpolation_smoothing: 0.0
+# Rollout workers: Ray actors of one CPU each that step the ``num_envs`` instances between them (with their own
+# planner labels in the warm start); 0 = everything in this process, and Ray is not imported.
+workers: 0
+# With ``workers``: ``sync`` (each update waits for every worker's gradient on its share of the batch: the
+# update of the whole batch, reproducible for a seed) or ``async`` (the paper's asynchronous parallel updates:
+# workers keep collecting with the weights they were last sent, the learner trains on each rollout as it comes,
+# and V-trace corrects for the older weights that acted).
+worker_mode: sync
+# With ``workers``: the Ray cluster to run them on (``HOST:PORT``, as ``ray start --head`` prints it); ``null``
+# = a Ray instance of this run on this machine, on 127.0.0.1, stopped when the run ends.
+ray_address: null

@@ -29,6 +29,7 @@ VERBS = (
     "visnav.commands.reproduce",
     "visnav.commands.prune",
     "visnav.commands.scenarios",
+    "visnav.commands.sweep",
     "visnav.commands.train",
 )
 

@@ -128,33 +128,62 @@ def test_async_workers_train_on_stale_rollouts_with_vtrace(tmp_path, short_tmp, 
     assert not list(short_tmp.glob("visnav-ray-*"))
 
 
-def descendants_named(pid: int, prefix: str) -> list[int]:
+def descendants(pid: int, prefix: str = "") -> list:
+    """The processes below ``pid`` (Ray's daemons and, below the raylet, its workers) whose command line starts
+    with ``prefix``."""
     import psutil
 
     found = []
     for child in psutil.Process(pid).children(recursive=True):
         try:
             if " ".join(child.cmdline()).startswith(prefix):
-                found.append(child.pid)
+                found.append(child)
         except psutil.Error:
             continue
     return found
+
+
+def alive(procs: list) -> list[str]:
+    """Those of ``procs`` still running after up to 20 s (Ray ends its processes asynchronously)."""
+    import psutil
+
+    deadline = time.monotonic() + 20
+    while True:
+        left = []
+        for p in procs:
+            try:
+                if p.is_running() and p.status() != psutil.STATUS_ZOMBIE:
+                    left.append(f"{p.pid} {p.name()}")
+            except psutil.Error:
+                continue
+        if not left or time.monotonic() > deadline:
+            return left
+        time.sleep(0.2)
+
+
+def start_training(run: Path, short_tmp: Path, home: Path, steps: int) -> subprocess.Popen:
+    env = {**os.environ, "TMPDIR": str(short_tmp), "HOME": str(home)}
+    cmd = [sys.executable, "-m", "visnav.cli", "train", "--algo", "improved-reinforce", "--out", str(run),
+           "--steps", str(steps), "--workers", "2", "--no-progress", "--json", "--set", "log_every=400"]
+    cmd += [a for k, v in SMALL.items() if k != "progress" for a in ("--set", f"{k}={json.dumps(v)}")]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_workers(proc: subprocess.Popen, run: Path) -> list:
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not metric_ready(run) and proc.poll() is None:
+        time.sleep(0.5)  # the workers are up and have sent gradients
+    return descendants(proc.pid)
 
 
 @needs_ray
 @pytest.mark.xdist_group("ray")
 def test_a_killed_worker_is_replaced_and_the_run_completes(tmp_path, short_tmp):
     run = tmp_path / "run"
-    env = {**os.environ, "TMPDIR": str(short_tmp), "HOME": str(tmp_path / "home")}
-    cmd = [sys.executable, "-m", "visnav.cli", "train", "--algo", "improved-reinforce", "--out", str(run),
-           "--steps", "6000", "--workers", "2", "--no-progress", "--json", "--set", "log_every=400"]
-    cmd += [a for k, v in SMALL.items() if k != "progress" for a in ("--set", f"{k}={json.dumps(v)}")]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_training(run, short_tmp, tmp_path / "home", 6000)
     try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not metric_ready(run):
-            time.sleep(0.5)  # the workers are up and have sent gradients
-        workers = descendants_named(proc.pid, "ray::_Host")
+        everything = wait_for_workers(proc, run)
+        workers = [p.pid for p in everything if " ".join(p.cmdline()).startswith("ray::_Host")]
         assert len(workers) == 2, f"expected 2 rollout workers, found {workers}"
         os.kill(workers[0], signal.SIGKILL)  # as the kernel's OOM killer would
         out, err = proc.communicate(timeout=300)
@@ -168,8 +197,39 @@ def test_a_killed_worker_is_replaced_and_the_run_completes(tmp_path, short_tmp):
     assert metric(run, "charts/worker_restarts")[-1] == 1.0
     steps = [int(s) for s in metric_steps(run, "charts/SPS")]
     assert steps == sorted(set(steps)) and steps[-1] == 6000  # every step counted once
-    assert not wait_gone(short_tmp), "Ray processes left after the run"
-    assert not list(short_tmp.glob("visnav-ray-*"))
+    assert not alive(everything), "Ray processes left after the run"
+    assert not wait_gone(short_tmp) and not list(short_tmp.glob("visnav-ray-*"))
+
+
+@needs_ray
+@pytest.mark.xdist_group("ray")
+def test_ctrl_c_of_a_run_with_workers_leaves_nothing_behind(tmp_path, short_tmp):
+    run, home = tmp_path / "run", tmp_path / "home"
+    proc = start_training(run, short_tmp, home, 1_000_000)
+    try:
+        everything = wait_for_workers(proc, run)
+        assert any(" ".join(p.cmdline()).startswith("ray::_Host") for p in everything), "no workers to stop"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err[-2000:]
+    assert not alive(everything), "Ray processes left after Ctrl-C"
+    assert not list(short_tmp.glob("visnav-ray-*")) and not (home / ".ray").exists()
+
+
+@needs_ray
+@pytest.mark.xdist_group("ray")
+def test_more_workers_than_cpus_is_refused(tmp_path, short_tmp, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(short_tmp))
+    too_many = (os.cpu_count() or 1) + 1
+    with pytest.raises(ConfigError, match=f"{too_many} workers need {too_many} CPUs"):
+        train("improved-reinforce", tmp_path / "run", **{**SMALL, "num_envs": too_many}, total_steps=80,
+              workers=too_many)
 
 
 def metric_ready(run: Path) -> bool:
