@@ -629,7 +629,9 @@ def _learn_async(cfg: Config, run: Run, rule: DecisionRule, pool: WorkerPool, po
         pool.submit(index, "rollout", weights, step)  # at once, with the newest weights: workers never wait
         stats = _schedules(cfg, optimizer, step)
         data = answer["rollout"]
-        rollout = Rollout(**{k: torch.from_numpy(np.array(v)) if k in _TENSORS else v for k, v in data.items()})
+        # Ray's arrays are read-only: copied before torch (or the replay buffer) holds them
+        rollout = Rollout(**{k: torch.from_numpy(np.array(v)) if k in _TENSORS else
+                             np.array(v) if isinstance(v, np.ndarray) else v for k, v in data.items()})
         t, n = rollout.rewards.shape
         batch = {k: np.concatenate([data["obs"][k], data["last_obs"][k]]) for k in data["obs"]}
         logits, values = policy(obs_tensor(batch))

@@ -114,7 +114,7 @@ def workers_markdown(results: dict[str, Any]) -> str:
         ratio = row.get("ratio_to_one_worker")
         shown = f"{ratio:.2f}× ({row['ratio_range'][0]:.2f}–{row['ratio_range'][1]:.2f})" if ratio else "—"
         target = "—"
-        if ratio and row["workers"] == 2:
+        if ratio and row["workers"] == 2 and row["mode"] == "sync":  # the target's mode (reproducible)
             target = f"≥ {WORKERS_TARGET}× ({'met' if ratio >= WORKERS_TARGET else 'missed'})"
         label = row["workers"] or "— (in-process)"
         lines.append(f"| {label} | {row['mode']} | {row['sps']:,.0f} | {shown} | {target} |")
