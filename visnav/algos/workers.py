@@ -14,7 +14,6 @@ the object's method is not a death: it reaches the trainer as the original excep
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from typing import Any
 
@@ -35,9 +34,6 @@ class _Host:
 
     def call(self, method: str, *args: Any) -> Any:
         return getattr(self.obj, method)(*args)
-
-    def pid(self) -> int:
-        return os.getpid()
 
 
 class WorkerPool:
@@ -72,10 +68,6 @@ class WorkerPool:
     def put(self, value: Any) -> Any:
         """``value`` in the object store, once for every worker that reads it."""
         return self.ray.put(value)
-
-    def pids(self) -> list[int]:
-        """The workers' process IDs."""
-        return self.ray.get([w.pid.remote() for w in self.workers], timeout=ANSWER_TIMEOUT_S)
 
     def call_all(self, step: int, method: str, *args: Any) -> list[Any]:
         """Calls ``method(*args)`` on every worker; returns the answers in worker order.
