@@ -31,6 +31,24 @@ def test_atomic_write_bytes_keeps_old_file_when_the_write_fails(tmp_path: Path,
     assert os.listdir(tmp_path) == ["weights.bin"]
 
 
+def test_atomic_temporaries_finds_what_a_killed_writer_left(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def killed(src: str, dst: str) -> None:
+        raise KeyboardInterrupt  # the writer dies between the write and the rename
+
+    monkeypatch.setattr(util.os, "replace", killed)
+    real_unlink = Path.unlink
+    monkeypatch.setattr(Path, "unlink", lambda self, missing_ok=False: None)  # ... and cannot clean up
+    for name in ("step_000000100.json", "step_000000100.safetensors", "metrics.csv"):
+        with pytest.raises(KeyboardInterrupt):
+            util.atomic_write_bytes(tmp_path / name, b"x")
+    monkeypatch.setattr(Path, "unlink", real_unlink)
+    (tmp_path / ".step_notes.txt").write_text("not a temporary")
+    left = util.atomic_temporaries(tmp_path, "step_*.json")
+    assert [p.name.split(".")[1:3] for p in left] == [["step_000000100", "json"]]
+    assert len(util.atomic_temporaries(tmp_path, "metrics.csv")) == 1
+    assert util.atomic_temporaries(tmp_path, "config.yaml") == []
+
+
 def test_versions_reports_the_installed_libraries() -> None:
     import numpy
     import torch

@@ -34,7 +34,7 @@ from visnav.algos.envs import resolve_env_id
 from visnav.algos.run import Run
 from visnav.config import ConfigError, from_dict, load_yaml, to_dict
 from visnav.eval.runner import training_evaluator
-from visnav.util import atomic_write_bytes, atomic_write_text, versions
+from visnav.util import atomic_temporaries, atomic_write_bytes, atomic_write_text, versions
 
 
 def config_class(algo: str) -> type[CommonConfig]:
@@ -134,7 +134,7 @@ def train(algo: str, out: str | Path, config: Mapping[str, Any] | str | Path | N
     try:
         out.mkdir(parents=True, exist_ok=True)
         for name in _RUN_FILES:  # temporaries of an earlier process killed while writing them
-            for stale in out.glob(f".{name}.*.tmp"):
+            for stale in atomic_temporaries(out, name):
                 stale.unlink(missing_ok=True)
         run = Run(algo, cfg, out, resume=resume, evaluator=training_evaluator(cfg), resume_from=resume_from)
         atomic_write_text(saved, yaml.safe_dump({"algo": algo, **to_dict(cfg)}, sort_keys=False))

@@ -81,6 +81,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     return path
 
 
+def atomic_temporaries(folder: str | Path, name: str) -> list[Path]:
+    """The temporary files that :func:`atomic_write_bytes` left in ``folder`` for the files named ``name`` (a glob
+    pattern such as ``step_*.json``): what a writer killed before its rename leaves behind."""
+    return sorted(p for p in Path(folder).glob(f".{name}.*.tmp") if p.is_file())
+
+
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Writes ``text`` (UTF-8) to ``path`` all or nothing, as :func:`atomic_write_bytes` does.
 

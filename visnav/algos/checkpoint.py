@@ -31,14 +31,13 @@ from safetensors import SafetensorError
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
-from visnav.util import atomic_write_bytes
+from visnav.util import atomic_temporaries, atomic_write_bytes
 
 FORMAT = "visnav-checkpoint/2"
 LEGACY_FORMATS = ("visnav-checkpoint/1",)
 """Formats read without the sidecar hash (the shipped pretrained policy and runs trained before it)."""
 _NAME = re.compile(r"^step_(\d+)\.json$")
 # temporary files of atomic_write_bytes (".NAME.RANDOM.tmp") a killed writer leaves behind
-_TEMPORARY = re.compile(r"^\.step_\d+\.(json|safetensors)\..+\.tmp$")
 _SIDECAR_HASH = "visnav_sidecar_sha256"  # key of the safetensors header metadata
 _TENSOR_KEYS = ("tensors_file", "tensors_bytes", "tensors_sha256")
 
@@ -99,7 +98,7 @@ def remove_stale_temporaries(directory: str | Path) -> list[Path]:
     directory = Path(directory)
     if not directory.is_dir():
         return []
-    stale = [p for p in directory.iterdir() if _TEMPORARY.match(p.name) and p.is_file()]
+    stale = [p for name in ("step_*.json", "step_*.safetensors") for p in atomic_temporaries(directory, name)]
     for path in stale:
         path.unlink(missing_ok=True)
     return stale
