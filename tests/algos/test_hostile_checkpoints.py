@@ -78,6 +78,18 @@ def test_evaluate_does_not_run_the_module_of_a_downloaded_checkpoint(cartpole_ru
     assert len(lines) == 1 and "--trust-env-module" in lines[0], res.stderr
 
 
+@pytest.mark.parametrize("verb", [["prune", "--steps", "1", "--frames", "8"], ["debias", "--episodes", "1"]])
+def test_prune_and_debias_import_a_foreign_env_module_only_when_trusted(cartpole_run, tmp_path, verb):
+    hostile = _resign(cartpole_run, tmp_path / "zen", lambda meta: meta["config"].update(env_id="this:Zen-v0"))
+    args = [verb[0], "--checkpoint", str(hostile), "--out", str(tmp_path / "out"), *verb[1:]]
+    refused = cli(*args)
+    assert refused.returncode == 2 and "Beautiful is better than ugly" not in refused.stdout + refused.stderr
+    lines = refused.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--trust-env-module" in lines[0], refused.stderr
+    trusted = cli(*args, "--trust-env-module")  # imported now (`this` prints the Zen), then no such env: exit 2
+    assert "Beautiful is better than ugly" in trusted.stdout and trusted.returncode == 2
+
+
 def test_visnav_own_env_module_needs_no_opt_in(cartpole_run, tmp_path):
     ok = _resign(cartpole_run, tmp_path / "own", lambda meta: meta["config"].update(env_id="visnav:CartPole-v1"))
     assert isinstance(load_agent(ok), PolicyAgent)

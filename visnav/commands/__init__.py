@@ -159,10 +159,15 @@ def add_policy_source(parser: argparse.ArgumentParser, checkpoint_help: str,
                      help="the pretrained policy shipped with visnav (visnav/assets/pretrained, see its MODEL_CARD.md)")
     if planner:
         who.add_argument("--planner", action="store_true", help="the privileged classical planner")
+    add_trust_env_module(parser)
+    return who
+
+
+def add_trust_env_module(parser: argparse.ArgumentParser) -> None:
+    """The ``--trust-env-module`` opt-in of a verb that loads a checkpoint."""
     parser.add_argument("--trust-env-module", action="store_true",
                         help="let a checkpoint whose env is module:EnvId import that module (runs its code; refused "
                              "without this flag: only visnav's own modules are imported when loading)")
-    return who
 
 
 def policy_source(args: argparse.Namespace) -> str:

@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from visnav.commands import CLIError, count, writing_to
+from visnav.commands import CLIError, add_trust_env_module, count, writing_to
 
 
 def _taus(text: str) -> list[float]:
@@ -30,7 +30,7 @@ def _run(args: argparse.Namespace) -> None:
     try:
         with writing_to("--out", args.out):
             summary = adjust_checkpoint(args.checkpoint, args.out, taus, episodes=args.episodes, alpha=args.alpha,
-                                        progress=log)
+                                        progress=log, trust_env_module=args.trust_env_module)
     except CheckpointError as exc:
         raise CLIError(str(exc)) from exc
     if args.json:
@@ -61,5 +61,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "candidate (default 800, the whole split: ~3.5 min per candidate on one core)")
     p.add_argument("--alpha", type=float, default=0.05,
                    help="significance a candidate needs over tau 0 to be kept (exact McNemar test; default 0.05)")
+    add_trust_env_module(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object (no progress lines)")
     p.set_defaults(func=_run)

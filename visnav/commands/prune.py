@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from visnav.commands import CLIError, count, seed, writing_to
+from visnav.commands import CLIError, add_trust_env_module, count, seed, writing_to
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -17,7 +17,8 @@ def _run(args: argparse.Namespace) -> None:
     try:
         with writing_to("--out", args.out):
             summary = compress_checkpoint(args.checkpoint, args.out, ratio=args.ratio, frames=args.frames,
-                                          steps=args.steps, seed=args.seed, rounds=args.rounds, half=args.half)
+                                          steps=args.steps, seed=args.seed, rounds=args.rounds, half=args.half,
+                                          trust_env_module=args.trust_env_module)
     except CheckpointError as exc:
         raise CLIError(str(exc)) from exc
     if args.json:
@@ -46,5 +47,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=seed, default=0, help="seed of the state collection and minibatches")
     p.add_argument("--half", action="store_true",
                    help="store the weights as float16: half the file size; they are cast back to float32 on loading")
+    add_trust_env_module(p)
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_run)

@@ -52,7 +52,7 @@ def visited_states(policy: torch.nn.Module, env_id: str, env_kwargs: dict[str, A
 
 def compress_checkpoint(checkpoint: str | Path, out_dir: str | Path, ratio: float = 0.5, frames: int = 20_000,
                         steps: int = 2_000, batch_size: int = 128, lr: float = 1e-3, seed: int = 0,
-                        rounds: int = 1, half: bool = False) -> dict[str, Any]:
+                        rounds: int = 1, half: bool = False, trust_env_module: bool = False) -> dict[str, Any]:
     """Prunes the policy of ``checkpoint`` by ``ratio`` and distils it; writes a checkpoint into ``out_dir``.
 
     Args:
@@ -68,13 +68,15 @@ def compress_checkpoint(checkpoint: str | Path, out_dir: str | Path, ratio: floa
         rounds: distillation rounds (1 = on the teacher's states only).
         half: store the floating-point weights as float16 (half the bytes; loading casts them back to
             float32, so the policy computes in float32 with weights rounded to 11 significant bits).
+        trust_env_module: allow a checkpoint whose ``env_id`` is ``module:EnvId`` outside visnav to import that
+            module (see :func:`visnav.algos.checkpoint.load_checkpoint`).
 
     Returns:
         A summary: parameters and weight MB before/after, the final distillation loss, the written path.
     """
     if rounds < 1:
         raise ValueError(f"rounds={rounds} must be at least 1")
-    teacher, meta = load_policy(checkpoint)
+    teacher, meta = load_policy(checkpoint, trust_env_module)
     cfg = meta["config"]
     torch.manual_seed(seed)
     student = copy.deepcopy(teacher).train()

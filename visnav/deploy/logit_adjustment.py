@@ -88,7 +88,7 @@ def adjustment(prior: np.ndarray, tau: float) -> np.ndarray:
 
 
 def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[float], episodes: int = 800,
-                      alpha: float = 0.05, progress: Any = None) -> dict[str, Any]:
+                      alpha: float = 0.05, progress: Any = None, trust_env_module: bool = False) -> dict[str, Any]:
     """Estimates the policy's action prior, picks τ on the training split, writes the adjusted checkpoint.
 
     Args:
@@ -101,6 +101,8 @@ def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[fl
         episodes: training-split scenarios (the first N; the suite has 800) for the prior and each candidate.
         alpha: significance level of that test.
         progress: called with a one-line message after each evaluation (e.g. ``print``).
+        trust_env_module: allow a checkpoint whose ``env_id`` is ``module:EnvId`` outside visnav to import that
+            module (see :func:`visnav.algos.checkpoint.load_checkpoint`).
 
     Returns:
         A summary: the prior, every candidate's training-split success, the chosen τ, the written path.
@@ -111,12 +113,12 @@ def adjust_checkpoint(checkpoint: str | Path, out_dir: str | Path, taus: list[fl
     folders = {source.resolve(), (source / "checkpoints").resolve()} if source.is_dir() else {source.resolve().parent}
     if Path(out_dir).resolve() in folders:
         raise ConfigError(f"--out {out_dir} would overwrite the checkpoint it adjusts; choose another folder")
-    tensors, meta = load_checkpoint(checkpoint)
+    tensors, meta = load_checkpoint(checkpoint, trust_env_module)
     if "logit_adjustment" in meta:
         done = meta["logit_adjustment"]["tau"]
         raise CheckpointError(f"checkpoint {checkpoint} is already logit-adjusted (tau {done})")
     key = actor_output_bias_key(tensors)
-    policy, _ = load_policy(checkpoint)
+    policy, _ = load_policy(checkpoint, trust_env_module)
     env_id = meta["config"]["env_id"]
     env_kwargs = dict(meta["config"].get("env_kwargs") or {})
     mode = env_kwargs.get("action_mode") or (env_kwargs.get("action") or {}).get("mode", "discrete")
