@@ -61,3 +61,4 @@ def test_versions_reports_the_installed_libraries() -> None:
     assert ver["torch"] == torch.__version__
     assert ver["numpy"] == numpy.__version__
     assert ver["visnav"] == visnav.__version__
+    assert "ray" in ver  # the rollout workers' Ray (None where it is not installed)

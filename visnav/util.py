@@ -19,7 +19,8 @@ from typing import Any
 
 # distributions reported by :func:`versions` (key → distribution name)
 _LIBRARIES = {"visnav": "visnav", "torch": "torch", "numpy": "numpy", "gymnasium": "gymnasium",
-              "stable_baselines3": "stable-baselines3", "onnxruntime": "onnxruntime", "numba": "numba"}
+              "stable_baselines3": "stable-baselines3", "onnxruntime": "onnxruntime", "numba": "numba",
+              "ray": "ray"}  # ray: the rollout workers, reproduce --ray and sweep (optional: None without it)
 
 
 @contextlib.contextmanager
@@ -110,7 +111,7 @@ def versions() -> dict[str, Any]:
 
     Returns:
         ``{"python", "platform", "visnav", "torch", "numpy", "gymnasium", "stable_baselines3",
-        "onnxruntime", "numba", "git_commit"}`` → version strings (or ``None``).
+        "onnxruntime", "numba", "ray", "git_commit"}`` → version strings (or ``None``).
     """
     out: dict[str, Any] = {"python": platform.python_version(), "platform": platform.platform()}
     for key, dist in _LIBRARIES.items():
