@@ -90,8 +90,8 @@ def test_suite_prior_comes_from_the_training_split(monkeypatch, straight_checkpo
 
     real_load = LA.load_checkpoint
 
-    def as_suite(path):
-        tensors, meta = real_load(path)
+    def as_suite(path, *rest):
+        tensors, meta = real_load(path, *rest)
         meta["config"] = {**meta["config"], "env_id": LA.SUITE_ENV, "env_kwargs": {"split": "test"}}
         return tensors, meta
 
@@ -104,8 +104,8 @@ def test_suite_prior_comes_from_the_training_split(monkeypatch, straight_checkpo
 def test_continuous_policies_are_refused(straight_checkpoint, tmp_path, monkeypatch):
     real_load = LA.load_checkpoint
 
-    def continuous(path):
-        tensors, meta = real_load(path)
+    def continuous(path, *rest):
+        tensors, meta = real_load(path, *rest)
         meta["config"] = {**meta["config"], "env_kwargs": {"action_mode": "continuous"}}
         return tensors, meta
 
