@@ -198,6 +198,15 @@ _YamlLoader.add_implicit_resolver(
 )
 
 
+def set_dotted(mapping: dict[str, Any], key: str, value: Any) -> None:
+    """Sets ``key`` in ``mapping``; a dotted key reaches into nested mappings, made where missing
+    (``env_kwargs.width`` → ``mapping["env_kwargs"]["width"]``)."""
+    *parents, last = key.strip().split(".")
+    for part in parents:
+        mapping = mapping.setdefault(part, {})
+    mapping[last] = value
+
+
 def parse_yaml(text: str) -> Any:
     """Parse YAML safely (no object construction), reading ``5e-4`` as a number."""
     return yaml.load(text, Loader=_YamlLoader)  # noqa: S506 - a SafeLoader subclass

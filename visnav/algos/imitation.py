@@ -220,6 +220,11 @@ class WarmStart:
         """Whether the actor imitates (instead of following the policy gradient) at env step ``step``."""
         return step < self.cfg.imitation_steps
 
+    def kept_after(self, step: int) -> bool:
+        """Whether the trainer still needs the warm start after env step ``step``: while it is active, and
+        afterwards for the anchor (when its coefficient is positive)."""
+        return self.active(step) or self.cfg.imitation_anchor_coef > 0
+
     def store(self, obs: dict[str, np.ndarray], targets: np.ndarray) -> None:
         """Keeps a batch of labelled states (batch-first arrays) for replay."""
         if self.buffer is None:

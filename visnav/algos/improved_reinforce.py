@@ -301,31 +301,36 @@ class Collector:
     def updated(self, step: int) -> None:
         """Called after each update: frees the planners when the warm start ends at ``step``, and the replay
         buffer too when no anchor needs it."""
-        if self.labeller is not None and step >= self.cfg.imitation_steps:
+        if step >= self.cfg.imitation_steps:
             self.labeller = None
-            if self.cfg.imitation_anchor_coef <= 0:
-                self.warm = None
+        if self.warm is not None and not self.warm.kept_after(step):
+            self.warm = None
 
     def close(self) -> None:
         self.envs.close()
 
 
 def update_loss(cfg: Config, rollout: Rollout, logits: torch.Tensor, values: torch.Tensor, last_value: torch.Tensor,
-                warm: WarmStart | None, policy: ActorCritic, rng: np.random.Generator,
-                log_rho: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, Any]]:
+                warm: WarmStart | None, policy: ActorCritic, rng: np.random.Generator
+                ) -> tuple[torch.Tensor, dict[str, Any]]:
     """The update's loss on a rollout, from ``logits``/``values`` of the policy being trained.
 
-    Advantages are n-step TD errors (:func:`advantages`), or V-trace's when ``log_rho`` (the trained over the
-    acting policy's log-probabilities) is given. While the rollout is labelled the actor's term is the warm
-    start's imitation loss; afterwards the warm start's anchor (if any) is added.
+    Advantages are n-step TD errors (:func:`advantages`); for a rollout that records its behaviour policy
+    (``behaviour_logp``, asynchronous mode) they are V-trace's, with the importance weights of the trained over
+    the acting policy (their truncated mean is logged as ``charts/importance_weight``). While the rollout is
+    labelled the actor's term is the warm start's imitation loss; afterwards the warm start's anchor (if any) is
+    added.
     """
     dist = torch.distributions.Categorical(logits=logits)
-    if log_rho is None:
+    extra: dict[str, Any] = {}
+    if rollout.behaviour_logp is None:
         adv = advantages(rollout.rewards, values.detach(), rollout.dones, last_value, cfg.gamma, cfg.gae_lambda)
         target = adv + values.detach()
     else:
-        target, adv = vtrace(rollout.rewards, values.detach(), rollout.dones, last_value, log_rho.detach(),
-                             cfg.gamma, cfg.gae_lambda)
+        log_rho = (dist.log_prob(rollout.actions) - rollout.behaviour_logp).detach()
+        target, adv = vtrace(rollout.rewards, values.detach(), rollout.dones, last_value, log_rho, cfg.gamma,
+                             cfg.gae_lambda)
+        extra["charts/importance_weight"] = float(log_rho.exp().clamp(max=VTRACE_CLIP).mean())
     value_loss = 0.5 * (target - values).pow(2).mean()
     entropy = dist.entropy().mean()
     if rollout.imitating and warm is not None:  # warm start: the actor imitates the planner; the critic learns as usual
@@ -337,7 +342,7 @@ def update_loss(cfg: Config, rollout: Rollout, logits: torch.Tensor, values: tor
     if anchor is not None:
         loss = loss + anchor
     stats = {"losses/policy_loss": policy_loss, "losses/value_loss": value_loss, "losses/entropy": entropy,
-             **(warm.stats if warm is not None else {})}
+             **(warm.stats if warm is not None else {}), **extra}
     return loss, stats
 
 
@@ -477,17 +482,15 @@ class RolloutWorker:
 
     def _load(self, weights: np.ndarray, step: int) -> None:
         self.collector.updated(step)
-        flat = torch.from_numpy(np.array(weights))  # Ray's arrays are read-only
         with torch.no_grad():
-            for p, chunk in zip(self.params, flat.split([p.numel() for p in self.params]), strict=True):
-                p.copy_(chunk.view(p.shape))  # copy_ keeps the channels-last layout
+            for p, chunk in _pieces(weights, self.params):
+                p.copy_(chunk)  # copy_ keeps the channels-last layout
 
     def _gradient(self, loss: torch.Tensor) -> np.ndarray:
         for p in self.params:
             p.grad = None
         loss.backward()
-        return torch.cat([(p.grad if p.grad is not None else torch.zeros_like(p)).reshape(-1)
-                          for p in self.params]).numpy()
+        return _flat([p.grad if p.grad is not None else torch.zeros_like(p) for p in self.params])
 
     def _episodes(self) -> list[tuple[float, int, bool | None]]:
         done, self.collector.episodes = self.collector.episodes, []
@@ -520,12 +523,19 @@ class RolloutWorker:
                 "episodes": self._episodes()}
 
 
-def _worker(cfg: Config, index: int, step: int) -> RolloutWorker:
-    return RolloutWorker(cfg, index, step)
+def _flat(tensors: list[torch.Tensor]) -> np.ndarray:
+    """Tensors (parameters or their gradients, channels-last or not) as one flat array, in logical order."""
+    return torch.cat([t.detach().reshape(-1) for t in tensors]).numpy()
+
+
+def _pieces(flat: np.ndarray, params: list[torch.Tensor]) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """``(parameter, its piece of flat shaped like it)`` for a :func:`_flat` array (copied: Ray's are read-only)."""
+    chunks = torch.from_numpy(np.array(flat)).split([p.numel() for p in params])
+    return [(p, chunk.view(p.shape)) for p, chunk in zip(params, chunks, strict=True)]
 
 
 def _weights(policy: ActorCritic) -> np.ndarray:
-    return torch.cat([p.detach().reshape(-1) for p in policy.parameters()]).numpy()
+    return _flat(list(policy.parameters()))
 
 
 def _set_gradient(policy: ActorCritic, answers: list[dict[str, Any]]) -> bool:
@@ -534,10 +544,9 @@ def _set_gradient(policy: ActorCritic, answers: list[dict[str, Any]]) -> bool:
     total = sum(a["samples"] for a in answers if a["grad"] is not None)
     if total == 0:
         return False
-    flat = sum(torch.from_numpy(np.array(a["grad"])) * (a["samples"] / total) for a in answers if a["grad"] is not None)
-    params = list(policy.parameters())
-    for p, chunk in zip(params, flat.split([p.numel() for p in params]), strict=True):
-        p.grad = torch.empty_like(p).copy_(chunk.view(p.shape))
+    flat = sum(a["grad"] * (a["samples"] / total) for a in answers if a["grad"] is not None)
+    for p, chunk in _pieces(flat, list(policy.parameters())):
+        p.grad = torch.empty_like(p).copy_(chunk)
     return True
 
 
@@ -574,7 +583,7 @@ def _train_with_workers(cfg: Config, run: Run, rule: DecisionRule) -> dict[str, 
         run.logger.note(f"rollout worker {index} died ({reason}); replaced, its envs start fresh episodes")
 
     with RaySession(cfg.ray_address) as session:
-        pool = WorkerPool(session, partial(_worker, cfg), cfg.workers, step, on_restart=restarted)
+        pool = WorkerPool(session, partial(RolloutWorker, cfg), cfg.workers, step, on_restart=restarted)
         try:
             if cfg.worker_mode == "sync":
                 step, stats = _learn_sync(cfg, run, rule, pool, policy, optimizer, rng, step, restarts)
@@ -637,23 +646,20 @@ def _learn_async(cfg: Config, run: Run, rule: DecisionRule, pool: WorkerPool, po
         logits, values = policy(obs_tensor(batch))
         last_value = values[t * n:].detach()
         logits, values = logits[:t * n].view(t, n, -1), values[:t * n].view(t, n)
-        log_rho = torch.log_softmax(logits, -1).gather(-1, rollout.actions[..., None])[..., 0] - rollout.behaviour_logp
         if rollout.imitating and warm is not None:
             warm.store(data["obs"], rollout.targets)
-        loss, parts = update_loss(cfg, rollout, logits, values, last_value, warm, policy, rng, log_rho)
+        loss, parts = update_loss(cfg, rollout, logits, values, last_value, warm, policy, rng)
         step += t * n
         grad_norm = _step(policy, optimizer, loss, cfg.max_grad_norm)
         if rollout.imitating and warm is not None:
             for _ in range(cfg.imitation_updates):
                 _step(policy, optimizer, warm.replayed_loss(policy, rng), cfg.max_grad_norm)
-        if warm is not None and step >= cfg.imitation_steps and cfg.imitation_anchor_coef <= 0:
+        if warm is not None and not warm.kept_after(step):
             warm = None
         weights = pool.put(_weights(policy))
         updates += 1
         stats.update(parts)
-        stats.update({"losses/grad_norm": grad_norm, "charts/worker_restarts": len(restarts),
-                      "charts/policy_lag": lag,
-                      "charts/importance_weight": float(log_rho.detach().exp().clamp(max=VTRACE_CLIP).mean())})
+        stats.update({"losses/grad_norm": grad_norm, "charts/worker_restarts": len(restarts), "charts/policy_lag": lag})
         for episode in answer["episodes"]:
             run.logger.episode(*episode)
         _bookkeeping(run, step, stats, policy, optimizer, rng, rule)

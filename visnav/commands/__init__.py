@@ -23,7 +23,7 @@ from typing import Any
 
 import yaml
 
-from visnav.config import ConfigError, parse_yaml
+from visnav.config import ConfigError, parse_yaml, set_dotted
 
 
 class CLIError(Exception):
@@ -135,11 +135,7 @@ def parse_assignments(items: list[str], flag: str = "--set") -> dict[str, Any]:
             value = parse_yaml(raw)
         except yaml.YAMLError as exc:
             raise CLIError(f"{flag} {key}: cannot parse {raw!r}") from exc
-        node = out
-        parts = key.strip().split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
+        set_dotted(out, key, value)
     return out
 
 

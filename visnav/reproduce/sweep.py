@@ -32,7 +32,7 @@ import yaml
 from scipy import stats
 
 from visnav.cluster import RaySession
-from visnav.config import ConfigError, load_yaml, parse_yaml, to_dict
+from visnav.config import ConfigError, load_yaml, parse_yaml, set_dotted, to_dict
 from visnav.eval.tables import write_table
 from visnav.train import resolve_config, train
 
@@ -59,11 +59,7 @@ class Trial:
         """The setting as config overrides (dotted keys nested), with the seed."""
         nested: dict[str, Any] = {}
         for key, value in self.setting:
-            *parents, last = key.split(".")
-            into = nested
-            for part in parents:
-                into = into.setdefault(part, {})
-            into[last] = value
+            set_dotted(nested, key, value)
         return {**nested, "seed": self.seed}
 
 
@@ -84,8 +80,9 @@ def _resolved(algo: str, base: Mapping[str, Any], trial: Trial) -> dict[str, Any
     return parse_yaml(yaml.safe_dump(config, sort_keys=False))
 
 
-def finished(algo: str, base: Mapping[str, Any], trial: Trial, out: Path) -> dict[str, Any] | None:
-    """The stored result of ``trial`` if its folder holds a finished run of the same config, else ``None``.
+def finished(trial: Trial, resolved: Mapping[str, Any], out: Path) -> dict[str, Any] | None:
+    """The stored result of ``trial`` if its folder holds a finished run of its config ``resolved`` (as
+    :func:`_resolved` gives it), else ``None``.
 
     Raises:
         ConfigError: the folder holds a run of another config (the sweep's config file changed since).
@@ -94,7 +91,7 @@ def finished(algo: str, base: Mapping[str, Any], trial: Trial, out: Path) -> dic
     saved = folder / "config.yaml"
     if not saved.exists():
         return None
-    if load_yaml(saved) != _resolved(algo, base, trial):
+    if load_yaml(saved) != resolved:
         raise ConfigError(f"{folder} holds a run of another config (the config file or the grid changed); "
                           f"choose another --out")
     result = folder / "result.json"
@@ -139,11 +136,10 @@ def run_sweep(algo: str, config: Mapping[str, Any], grid: Mapping[str, Sequence[
         raise ConfigError(f"metric: {metric!r} is not one of {', '.join(METRICS)}")
     out = Path(out).resolve()
     todo = trials(grid, seeds)
-    for trial in todo:  # every trial's config is valid before anything runs
-        _resolved(algo, config, trial)
+    resolved = {trial: _resolved(algo, config, trial) for trial in todo}  # every config valid before anything runs
     values: dict[Trial, float] = {}
     for trial in todo:
-        done = finished(algo, config, trial, out)
+        done = finished(trial, resolved[trial], out)
         if done is not None:
             values[trial] = float(done["eval"].get(metric, float("nan")))
     pending = [t for t in todo if t not in values]
