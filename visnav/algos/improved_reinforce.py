@@ -295,7 +295,8 @@ class Collector:
                            self.rng)
 
     def replayed_loss(self) -> torch.Tensor | None:
-        """The warm start's loss on one replayed minibatch (None without a warm start or labels)."""
+        """The warm start's loss on one replayed minibatch (None without a warm start or labels), for a rollout
+        worker whose learner steps on it (in one process the warm start replays itself)."""
         return self.warm.replayed_loss(self.policy, self.rng) if self.warm is not None else None
 
     def updated(self, step: int) -> None:
@@ -346,11 +347,9 @@ def update_loss(cfg: Config, rollout: Rollout, logits: torch.Tensor, values: tor
     return loss, stats
 
 
-def _step(policy: ActorCritic, optimizer: torch.optim.Optimizer, loss: torch.Tensor | None,
-          max_grad_norm: float) -> torch.Tensor | None:
-    """One clipped Adam step on ``loss`` (nothing for ``None``); returns the gradient norm before clipping."""
-    if loss is None:
-        return None
+def _step(policy: ActorCritic, optimizer: torch.optim.Optimizer, loss: torch.Tensor,
+          max_grad_norm: float) -> torch.Tensor:
+    """One clipped Adam step on ``loss``; returns the gradient norm before clipping."""
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), max_grad_norm)
@@ -390,8 +389,7 @@ def train(cfg: Config, run: Run) -> dict[str, Any]:
         step += cfg.n_steps * cfg.num_envs
         grad_norm = _step(policy, optimizer, loss, cfg.max_grad_norm)
         if imitating:
-            for _ in range(cfg.imitation_updates):
-                _step(policy, optimizer, collector.replayed_loss(), cfg.max_grad_norm)
+            collector.warm.replay(policy, optimizer, rng)
         collector.updated(step)
         for episode in collector.episodes:
             run.logger.episode(*episode)
@@ -652,8 +650,7 @@ def _learn_async(cfg: Config, run: Run, rule: DecisionRule, pool: WorkerPool, po
         step += t * n
         grad_norm = _step(policy, optimizer, loss, cfg.max_grad_norm)
         if rollout.imitating and warm is not None:
-            for _ in range(cfg.imitation_updates):
-                _step(policy, optimizer, warm.replayed_loss(policy, rng), cfg.max_grad_norm)
+            warm.replay(policy, optimizer, rng)
         if warm is not None and not warm.kept_after(step):
             warm = None
         weights = pool.put(_weights(policy))
