@@ -28,6 +28,7 @@ VERBS = (
     "visnav.commands.export",
     "visnav.commands.reproduce",
     "visnav.commands.prune",
+    "visnav.commands.ros2",
     "visnav.commands.scenarios",
     "visnav.commands.sweep",
     "visnav.commands.train",

@@ -36,10 +36,22 @@ def _run(args: argparse.Namespace) -> None:
         factory, env_kwargs = (lambda env: agent), agent.env_kwargs
     expert = planner if args.expert else None
     records = Path(args.records) if args.records else None
+    if args.planner and (args.supervisor or args.mcap):
+        flag = "--supervisor" if args.supervisor else "--mcap"
+        raise CLIError(f"{flag}: drives a policy (--checkpoint / --pretrained), not --planner")
+    if args.supervisor:
+        factory = _supervised(factory, agent)
+    finish_mcap = None
+    if args.mcap:
+        factory, finish_mcap = _recorded(factory, Path(args.mcap))
 
     def record(trace) -> None:
-        with errors_name(records):  # a full disk's error names no file
-            append_jsonl(records, trace)
+        if finish_mcap is not None:
+            with writing_to("--mcap", args.mcap):
+                finish_mcap(trace)
+        if records is not None:
+            with errors_name(records):  # a full disk's error names no file
+                append_jsonl(records, trace)
 
     # a folder, a read-only place, a full disk: the user's file name, not a bug
     with writing_to("--records", records):
@@ -49,7 +61,7 @@ def _run(args: argparse.Namespace) -> None:
         traces = evaluate(factory, args.suite, args.split, episodes=args.episodes,
                           seed=EVAL_SEED if args.seed is None else args.seed, algo=algo, expert_factory=expert,
                           env_kwargs=env_kwargs, progress=not args.json,
-                          on_episode=record if records is not None else None)
+                          on_episode=record if records is not None or finish_mcap is not None else None)
     metrics = aggregate_metrics(traces)
     summary = {"suite": args.suite, "split": args.split, "algo": algo, **metrics}
     summary["episodes"] = int(metrics["episodes"])
@@ -61,6 +73,46 @@ def _run(args: argparse.Namespace) -> None:
         print(f"{key:28s} {value:.3f}" if isinstance(value, float) else f"{key:28s} {value}")
     if records is not None:
         print(f"per-episode records: {records.resolve()}")
+    if args.mcap:
+        print(f"per-episode MCAP files: {Path(args.mcap).resolve()}")
+
+
+def _supervised(factory, agent):
+    """``factory`` with every agent under the safety supervisor (defaults for the env's camera)."""
+    from visnav.deploy.supervisor import SafetySupervisor, SupervisorConfig
+
+    if getattr(agent, "continuous", False):
+        raise CLIError("--supervisor: the supervisor overrides discrete actions; this policy's are continuous")
+
+    def build(env):
+        return SafetySupervisor(factory(env), SupervisorConfig.for_camera(env.cfg.camera, env.cfg.robot.decision_hz))
+
+    return build
+
+
+def _recorded(factory, directory: Path):
+    """``factory`` with every agent writing its episodes to MCAP files in ``directory``, and the callback that
+    ends an episode's file with its outcome."""
+    try:
+        import mcap  # noqa: F401
+        import rosbags  # noqa: F401
+    except ImportError as exc:
+        raise CLIError(f"--mcap needs the ROS 2 message tools: pip install 'visnav[ros2]' ({exc.name} is not "
+                       "installed)") from exc
+    from visnav.ros2.episode import McapRecorder
+
+    with writing_to("--mcap", directory):
+        directory.mkdir(parents=True, exist_ok=True)
+    made: list[McapRecorder] = []
+
+    def build(env):
+        made.append(McapRecorder(factory(env), env, directory))
+        return made[-1]
+
+    def finish(trace) -> None:
+        made[-1].finish(trace)  # per-observation agents play one episode per env, in order
+
+    return build, finish
 
 
 def _planner_factory(args: argparse.Namespace):
@@ -108,6 +160,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a local-planner setting of --planner / --expert (a field of "
                         "visnav.planner.LocalPlannerConfig, e.g. soft_dynamic=1.6); repeatable")
     p.add_argument("--records", help="write one JSON line per episode (EpisodeTrace) to this file")
+    p.add_argument("--mcap", metavar="DIR",
+                   help="write each episode to DIR/<scenario>.mcap with ROS 2 schemas (camera, depth, odometry, TF, "
+                        "battery, route, cmd_vel, outcome; opens in Foxglove; see docs/ros2.md)")
+    p.add_argument("--supervisor", action="store_true",
+                   help="drive under the safety supervisor (as visnav ros2 drive does by default): it brakes for an "
+                        "imminent collision and steers by depth when vision degrades")
     p.add_argument("--json", action="store_true", help="print one JSON object (nsr in percent, episodes, metrics)")
     p.add_argument("--decision", choices=["argmax", "interpolation"], default=None,
                    help="how a policy's action distribution becomes the command (improved-reinforce / reinforce "

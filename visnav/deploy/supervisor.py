@@ -103,6 +103,12 @@ class SupervisorConfig:
     open_distance: float = 3.0
     fallback: bool = True
 
+    @classmethod
+    def for_camera(cls, camera: CameraConfig, decision_hz: float = 15.0) -> SupervisorConfig:
+        """The default thresholds for ``camera`` (its resolution, field of view, height and depth range)."""
+        return cls(width=camera.width, height=camera.height, hfov_deg=camera.hfov_deg,
+                   mount_height=camera.mount_height, depth_range=camera.depth_range, decision_hz=decision_hz)
+
 
 @dataclass
 class FaultEvent:

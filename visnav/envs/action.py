@@ -1,6 +1,6 @@
 """Action parts: how an agent's action becomes left/right wheel commands.
 
-Registered by name (``discrete``, ``continuous``, ``interpolation``); the environment takes
+Registered by name (``discrete``, ``continuous``, ``interpolation``, ``twist``); the environment takes
 the name from its config. Each part maps a *batch* of actions to a (N, 2) wheel array.
 
 Every batch is checked first (:func:`check_actions`), at the env's boundary, before anything reaches
@@ -83,8 +83,9 @@ def _shown(a: np.ndarray, i: int | None = None) -> str:
 @dataclass(frozen=True)
 class ActionConfig:
     """Attributes:
-        mode: ``discrete`` (6 actions), ``continuous`` (steering, speed) or ``interpolation``
-            (the paper's action interpolation: softmax-weighted mean of the discrete actions).
+        mode: ``discrete`` (6 actions), ``continuous`` (steering, speed), ``interpolation``
+            (the paper's action interpolation: softmax-weighted mean of the discrete actions) or
+            ``twist`` (forward speed in m/s and yaw rate in rad/s, a ROS ``cmd_vel``).
         max_speed: continuous mode: speed at action +1, m/s.
         interpolation_temperature: interpolation mode: the action vector in [−1, 1]^6 is
             multiplied by this before the softmax.
@@ -174,10 +175,32 @@ class InterpolatedActions:
         return smoothed
 
 
+class TwistActions:
+    """``Box``: forward speed ``v`` (m/s, ±``v_max``) and yaw rate ``ω`` (rad/s, ±``2·v_max/track``), the
+    differential drive's ``left = v − ω·track/2``, ``right = v + ω·track/2`` (what a ROS ``Twist`` on
+    ``cmd_vel`` asks of a robot base). Out-of-range commands are clipped to the space."""
+
+    def __init__(self, cfg: ActionConfig, robot: RobotConfig, n: int) -> None:
+        v, w = robot.v_max, 2.0 * robot.v_max / robot.track_width
+        self.space = spaces.Box(np.array([-v, -w], dtype=np.float32), np.array([v, w], dtype=np.float32))
+        self.low, self.high = np.array([-v, -w]), np.array([v, w])
+        self.half_track = 0.5 * robot.track_width
+        self.n = n
+
+    def reset(self, i: int) -> None:
+        """Twist commands carry no memory between steps."""
+
+    def wheels(self, actions: np.ndarray) -> np.ndarray:
+        a = np.clip(check_actions(actions, self.space, self.n, _NUMBER_KINDS).astype(np.float64), self.low, self.high)
+        half = a[:, 1] * self.half_track
+        return np.stack([a[:, 0] - half, a[:, 0] + half], axis=1)
+
+
 ACTION_PARTS: dict[str, Callable] = {
     "discrete": DiscreteActions,
     "continuous": ContinuousActions,
     "interpolation": InterpolatedActions,
+    "twist": TwistActions,
 }
 
 __all__ = ["ACTION_PARTS", "ACTION_STEER_DEG", "ActionConfig", "check_actions"]

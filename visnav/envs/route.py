@@ -27,17 +27,22 @@ ROUTE_DIM = 2 * len(ROUTE_LOOKAHEAD_M)
 def route_points(sim, indices: np.ndarray) -> np.ndarray:
     """(len(indices), ROUTE_DIM) float32 look-ahead offsets for the simulator instances ``indices``."""
     out = np.zeros((len(indices), ROUTE_DIM), dtype=np.float32)
-    ahead = np.asarray(ROUTE_LOOKAHEAD_M)
     for row, i in enumerate(indices):
         n = int(sim.worlds.path_n[i])
-        if n == 0:
-            continue
-        path = sim.worlds.path[i, :n]
-        robot = sim.robot[i]
-        s = robot[K.R_S] + ahead
-        px = np.interp(s, path[:, 3], path[:, 0])
-        py = np.interp(s, path[:, 3], path[:, 1])
-        forward, left = to_frame(px, py, robot[K.R_X], robot[K.R_Y], robot[K.R_YAW])
-        out[row, 0::2] = forward / ROUTE_SCALE_M
-        out[row, 1::2] = left / ROUTE_SCALE_M
+        if n:
+            robot = sim.robot[i]
+            out[row] = route_offsets(sim.worlds.path[i, :n], robot[K.R_S], robot[K.R_X], robot[K.R_Y], robot[K.R_YAW])
+    return out
+
+
+def route_offsets(path: np.ndarray, s: float, x: float, y: float, yaw: float) -> np.ndarray:
+    """The ``route`` observation (ROUTE_DIM,) float32 of a robot at ``(x, y, yaw)`` whose projection on
+    ``path`` (rows ``x, y, heading, s``) is at arc length ``s``."""
+    ahead = s + np.asarray(ROUTE_LOOKAHEAD_M)
+    px = np.interp(ahead, path[:, 3], path[:, 0])
+    py = np.interp(ahead, path[:, 3], path[:, 1])
+    forward, left = to_frame(px, py, x, y, yaw)
+    out = np.empty(ROUTE_DIM, dtype=np.float32)
+    out[0::2] = forward / ROUTE_SCALE_M
+    out[1::2] = left / ROUTE_SCALE_M
     return np.clip(out, -K.STATE_CLIP, K.STATE_CLIP, out=out)

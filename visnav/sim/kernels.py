@@ -497,7 +497,9 @@ def render_view(
 
 
 @njit(cache=True)
-def _state_vector(robot, path, path_n, goal, seg, cte, out):
+def state_vector(robot, path, path_n, goal, seg, cte, out):
+    """Writes the 8-d ``state`` observation of ``robot`` (a row of ``ROBOT_COLS``) into ``out``; returns the
+    heading error. ``seg`` is the robot's path segment, ``cte`` its cross-track error."""
     x = robot[R_X]
     y = robot[R_Y]
     yaw = robot[R_YAW]
@@ -633,7 +635,7 @@ def step_batch(
                 terms[T_GOAL] = reward_params[RW_GOAL]
             if collision:
                 terms[T_COLLISION] = -reward_params[RW_COLLISION]
-        he = _state_vector(r, wb_path[i], wb_path_n[i], wb_goal[i], int(r[R_SEG]), cte, out_state[i])
+        he = state_vector(r, wb_path[i], wb_path_n[i], wb_goal[i], int(r[R_SEG]), cte, out_state[i])
         q[Q_PROGRESS] = r[R_S] / max(wb_path[i, wb_path_n[i] - 1, 3], 1e-9)
         q[Q_CTE] = cte
         q[Q_SPEED] = speed

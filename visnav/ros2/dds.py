@@ -1,0 +1,170 @@
+"""ROS 2 on the wire without a ROS installation: Eclipse Cyclone DDS with ROS 2's conventions.
+
+A ROS 2 topic ``/cmd_vel`` is the DDS topic ``rt/cmd_vel``, its type ``geometry_msgs::msg::dds_::Twist_``
+(:mod:`visnav.ros2.messages`), serialised as plain CDR: what ``rmw_cyclonedds_cpp`` (and, by the DDS
+standard, the other DDS RMWs) read and write, so ROS 2 nodes on the same domain see these topics.
+
+The DDS configuration is Cyclone's own: ``CYCLONEDDS_URI`` (an XML file naming the network interface,
+multicast and peers). :func:`use_loopback` points it at visnav's loopback-only file; the domain is
+``ROS_DOMAIN_ID`` (0 without it) unless given.
+
+Quality of service (:data:`PROFILES`), as ROS 2's own profiles: ``sensor`` (best effort, keep last 5,
+volatile: a late or slow reader skips frames instead of stalling the camera), ``command`` (reliable,
+keep last 10), ``latched`` (reliable, transient local, keep last 1: a late reader still gets the route)
+and ``events`` (reliable, keep last 10).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.resources import files
+from typing import Any
+
+from visnav.config import ConfigError
+
+LOOPBACK_CONFIG = files("visnav") / "assets" / "cyclonedds-loopback.xml"
+"""Cyclone DDS configuration for one machine: interface ``lo``, multicast off, the peer 127.0.0.1."""
+
+_NAME = re.compile(r"^/?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
+
+
+def use_loopback() -> None:
+    """Run DDS on the loopback interface only (:data:`LOOPBACK_CONFIG`) unless ``CYCLONEDDS_URI`` names a
+    configuration already; must come before the first participant of the process."""
+    if not os.environ.get("CYCLONEDDS_URI"):
+        os.environ["CYCLONEDDS_URI"] = f"file://{LOOPBACK_CONFIG}"
+
+
+def ros_domain(domain: int | None = None) -> int:
+    """The DDS domain: ``domain``, else ``ROS_DOMAIN_ID``, else 0 (ROS 2's rule)."""
+    if domain is None:
+        text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+        if not text:
+            return 0
+        if not text.isdigit():
+            raise ConfigError(f"ROS_DOMAIN_ID={text!r} is not a domain number (0-232)")
+        domain = int(text)
+    if not 0 <= domain <= 232:
+        raise ConfigError(f"DDS domain {domain} outside 0-232")
+    return domain
+
+
+def dds_topic(name: str) -> str:
+    """The DDS topic of a ROS 2 topic name: ``/cmd_vel`` → ``rt/cmd_vel`` (a relative name is in the root
+    namespace); :class:`~visnav.config.ConfigError` for a name ROS 2 would refuse."""
+    if not _NAME.match(name):
+        raise ConfigError(f"topic {name!r} is not a ROS 2 topic name (e.g. /camera/color/image_raw)")
+    return "rt/" + name.lstrip("/")
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A QoS profile (see the module docstring)."""
+
+    reliable: bool
+    depth: int
+    transient_local: bool = False
+
+    def qos(self) -> Any:
+        from cyclonedds.core import Policy
+        from cyclonedds.qos import Qos
+        from cyclonedds.util import duration
+
+        reliability = (Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100)) if self.reliable
+                       else Policy.Reliability.BestEffort)
+        durability = Policy.Durability.TransientLocal if self.transient_local else Policy.Durability.Volatile
+        return Qos(reliability, Policy.History.KeepLast(self.depth), durability)
+
+
+PROFILES = {
+    "sensor": Profile(reliable=False, depth=5),
+    "command": Profile(reliable=True, depth=10),
+    "latched": Profile(reliable=True, depth=1, transient_local=True),
+    "events": Profile(reliable=True, depth=10),
+}
+
+
+class Publisher:
+    """One topic's writer: :meth:`publish` sends a message."""
+
+    def __init__(self, writer: Any, topic: str) -> None:
+        self.writer, self.topic = writer, topic
+
+    def publish(self, msg: Any) -> None:
+        self.writer.write(msg)
+
+    def subscribers(self) -> int:
+        """How many readers are matched now."""
+        return len(self.writer.get_matched_subscriptions())
+
+
+class DdsNode:
+    """A DDS participant holding a node's publishers and subscriptions, and the loop that serves them.
+
+    Args:
+        domain: the DDS domain (:func:`ros_domain`).
+    """
+
+    def __init__(self, domain: int | None = None) -> None:
+        from cyclonedds.core import GuardCondition, WaitSet
+        from cyclonedds.domain import DomainParticipant
+
+        self.participant = DomainParticipant(ros_domain(domain))
+        self._waitset = WaitSet(self.participant)
+        self._guard = GuardCondition(self.participant)
+        self._waitset.attach(self._guard)
+        self._topics: dict[str, Any] = {}
+        self._readers: list[tuple[Any, Any, Callable[[Any, float], None]]] = []
+
+    def _topic(self, name: str, cls: type) -> Any:
+        from cyclonedds.topic import Topic
+
+        wire = dds_topic(name)
+        if wire not in self._topics:
+            self._topics[wire] = Topic(self.participant, wire, cls)
+        return self._topics[wire]
+
+    def publisher(self, name: str, cls: type, profile: str) -> Publisher:
+        """A writer of ``cls`` messages on ROS 2 topic ``name`` with QoS ``profile`` (:data:`PROFILES`)."""
+        from cyclonedds.pub import DataWriter
+
+        return Publisher(DataWriter(self.participant, self._topic(name, cls), PROFILES[profile].qos()), name)
+
+    def subscribe(self, name: str, cls: type, profile: str, callback: Callable[[Any, float], None]) -> None:
+        """Calls ``callback(msg, received)`` for every message on ``name`` (``received``: ``time.monotonic()``
+        when the loop took it). Subscriptions are served in the order they were made."""
+        from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState
+        from cyclonedds.sub import DataReader
+
+        reader = DataReader(self.participant, self._topic(name, cls), PROFILES[profile].qos())
+        condition = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
+        self._waitset.attach(condition)
+        self._readers.append((reader, condition, callback))
+
+    def spin_once(self, timeout_s: float) -> int:
+        """Waits up to ``timeout_s`` for messages (or :meth:`wake`) and hands each to its callback; returns how
+        many it handled."""
+        self._waitset.wait(max(0, int(timeout_s * 1e9)))
+        self._guard.set(False)
+        handled = 0
+        for reader, condition, callback in self._readers:
+            for msg in reader.take(N=64, condition=condition):
+                if getattr(msg, "sample_info", None) is not None and not msg.sample_info.valid_data:
+                    continue
+                callback(msg, time.monotonic())
+                handled += 1
+        return handled
+
+    def wake(self) -> None:
+        """Ends the current :meth:`spin_once` wait now (e.g. from a signal handler)."""
+        self._guard.set(True)
+
+    def close(self) -> None:
+        """Drops the node's entities (Cyclone deletes them, and peers see the topics go, once unreferenced)."""
+        self._readers.clear()
+        self._topics.clear()
+        self._waitset = self._guard = self.participant = None
