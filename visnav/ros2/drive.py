@@ -283,7 +283,9 @@ def run_drive(node: Any, core: DriveCore, should_stop: Callable[[], bool]) -> Dr
     stamped = node.publisher(topics.cmd_vel_stamped, M.TwistStamped, "command") if topics.cmd_vel_stamped else None
     for name, cls, profile, callback in (
             (topics.route, M.Path, "events", core.on_route),
-            (topics.battery, M.BatteryState, "sensor", core.on_battery), (topics.odom, M.Odometry, "sensor", core.on_odom), (topics.depth, M.Image, "sensor", core.on_depth),
+            (topics.battery, M.BatteryState, "sensor", core.on_battery),
+            (topics.odom, M.Odometry, "sensor", core.on_odom),
+            (topics.depth, M.Image, "sensor", core.on_depth),
             (topics.rgb, M.Image, "sensor", core.on_rgb)):
         node.subscribe(name, cls, profile, callback)
     stats = DriveStats()
