@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 # Two pytest workers share two cores: thread pools that spin-wait (OpenMP in torch, BLAS) would
 # steal each other's core and slow both by an order of magnitude, so every pool gets one
@@ -11,10 +12,16 @@ for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMB
     os.environ.setdefault(_var, "1")
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+# No packet may leave the machine: every DDS participant of the tests (and of the processes they start,
+# which inherit this) runs on the loopback interface with multicast off and the one peer 127.0.0.1, by
+# visnav's own Cyclone DDS file; a user's CYCLONEDDS_URI is overridden. Set before cyclonedds loads.
+LOOPBACK_DDS = Path(__file__).resolve().parents[1] / "visnav" / "assets" / "cyclonedds-loopback.xml"
+os.environ["CYCLONEDDS_URI"] = f"file://{LOOPBACK_DDS}"
+os.environ.pop("ROS_DOMAIN_ID", None)
+
 import copy  # noqa: E402
 import shutil  # noqa: E402
 import tempfile  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

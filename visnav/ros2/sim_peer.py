@@ -93,12 +93,13 @@ class SimLink:
         stamp = msg.header.stamp
         self.answers[(stamp.sec, stamp.nanosec)] = msg.twist
 
-    def send(self, messages: list[tuple[str, Any]], stamp: float) -> None:
+    def send(self, messages: list[tuple[str, Any]], stamp: float, log: bool = True) -> None:
+        """Publishes ``messages`` (and, with ``log``, writes them to the MCAP file: not for a re-send)."""
         if self.clock is not None:
             self.clock.publish(M.Clock(clock=to_time(stamp)))
         for topic, msg in messages:
             self.publishers[topic].publish(msg)
-        if self.mcap is not None:
+        if log and self.mcap is not None:
             self.mcap.write_all(messages, stamp)
 
     def command(self, frame: list[tuple[str, Any]], route: list[tuple[str, Any]], stamp: float,
@@ -119,7 +120,7 @@ class SimLink:
                 raise NoController(f"no command on {opts.cmd_vel_stamped} for {opts.give_up_s:g} s: is a controller "
                                    "running (visnav ros2 drive --stamped-topic ...), on the same DDS domain?")
             if now - sent > opts.resend_after_s:
-                self.send(route + frame, stamp)
+                self.send(route + frame, stamp, log=False)
                 sent = now
             self.node.spin_once(0.05)
         self.round_trip_ms.append(1e3 * (time.monotonic() - started))
