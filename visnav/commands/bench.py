@@ -1,4 +1,4 @@
-"""``visnav bench env|model|train``: performance figures."""
+"""``visnav bench env|model|train|ros2``: performance figures."""
 
 from __future__ import annotations
 
@@ -32,14 +32,22 @@ def _run(args: argparse.Namespace) -> None:
             results = bench_train.run(steps=args.steps, json_output=args.json)
         if args.json:
             print(json.dumps(results, indent=2))
+    elif args.what == "ros2":
+        from visnav.bench import ros2 as bench_ros2
+
+        results = bench_ros2.run(episodes=args.episodes, json_output=args.json)
+        if args.json:
+            print(json.dumps(results, indent=2))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="measure performance",
                        description="Measure throughput and latency; figures go into docs/benchmarks.md.")
-    p.add_argument("what", choices=["env", "model", "train"],
+    p.add_argument("what", choices=["env", "model", "train", "ros2"],
                    help="env: simulator steps/s; model: policy size, FLOPs, latency, memory; "
-                        "train: training env-steps/s of improved-reinforce vs SB3 A2C and PPO")
+                        "train: training env-steps/s of improved-reinforce vs SB3 A2C and PPO; ros2: the ROS 2 drive "
+                        "node's latency from the last input message to the published Twist (sim and drive as two "
+                        "processes over loopback DDS)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON instead of Markdown")
     p.add_argument("--steps", type=count, default=20_000, help="env and train: env steps per measurement")
     p.add_argument("--seed", type=seed, default=0, help="env only: seed of the scenes and random actions")
@@ -54,6 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=count_list, metavar="N1,N2",
                    help="train only: measure the shipped recipe in-process and with each of these numbers of "
                         "rollout workers (Ray, local instance on 127.0.0.1) instead of the SB3 comparison")
+    p.add_argument("--episodes", type=count, default=3,
+                   help="ros2 only: scenarios of the sim test split played per camera resolution (default 3)")
     p.add_argument("--worker-mode", choices=["sync", "async", "both"], default="both",
                    help="train --workers only: which worker modes to measure")
     p.set_defaults(func=_run)

@@ -10,11 +10,19 @@ Only the fields ROS defines are here, in ROS's order: a field added or moved wou
 """
 
 # no `from __future__ import annotations`: cyclonedds resolves the field types at run time
+import functools
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.annotations import final
 from cyclonedds.idl.types import array, float32, float64, int32, sequence, uint8, uint32
+
+
+@functools.cache
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
 
 
 def ros_type(cls: type) -> str:
@@ -150,7 +158,7 @@ class Path(IdlStruct, typename="nav_msgs::msg::dds_::Path_"):
 @final
 @dataclass
 class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
-    """``data`` may be given as ``bytes`` (fast); a received one is a list of ints."""
+    """``data`` may be given as ``bytes`` (fast); a received one is ``bytes`` too (see :meth:`deserialize`)."""
 
     header: Header = field(default_factory=Header)
     height: uint32 = 0
@@ -159,6 +167,17 @@ class Image(IdlStruct, typename="sensor_msgs::msg::dds_::Image_"):
     is_bigendian: uint8 = 0
     step: uint32 = 0
     data: sequence[uint8] = field(default_factory=list)
+
+    @classmethod
+    def deserialize(cls, data: bytes, has_header: bool = True, use_version_2: bool | None = None) -> "Image":
+        """Decodes CDR bytes with rosbags, whose pixel buffer is one NumPy view, not Cyclone's list of ints (a
+        160x120 colour frame: ~0.07 instead of ~0.4 ms). Readers call this for every sample."""
+        if not has_header or use_version_2:
+            return super().deserialize(data, has_header=has_header, use_version_2=use_version_2)
+        m = _typestore().deserialize_cdr(bytes(data), "sensor_msgs/msg/Image")
+        stamp = Time(sec=m.header.stamp.sec, nanosec=m.header.stamp.nanosec)
+        return cls(header=Header(stamp=stamp, frame_id=m.header.frame_id), height=m.height, width=m.width,
+                   encoding=m.encoding, is_bigendian=m.is_bigendian, step=m.step, data=m.data.tobytes())
 
 
 @final
