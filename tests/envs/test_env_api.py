@@ -193,3 +193,26 @@ def test_rain_reaches_the_sensors(vectorised):
     assert brighter.mean() > 0.005  # streak pixels
     assert ((depth == 0) & (clean_depth > 0)).mean() > 0.001  # dropout
     assert (depth < clean_depth).mean() < 0.5
+
+
+def test_twist_action_mode_drives_the_wheels_of_a_cmd_vel():
+    """``twist``: (v, ω) → left = v − ω·track/2, right = v + ω·track/2, clipped to ±v_max and ±2·v_max/track."""
+    from visnav.envs.action import ActionConfig, TwistActions
+    from visnav.sim.robot import RobotConfig
+
+    part = TwistActions(ActionConfig(mode="twist"), RobotConfig(), 3)
+    wheels = part.wheels(np.array([[1.75, 1.25], [0.0, -2.5], [9.0, 0.0]]))
+    np.testing.assert_array_equal(wheels, [[1.5, 2.0], [0.5, -0.5], [4.0, 4.0]])
+    assert part.space.high.tolist() == [4.0, 20.0]
+    with pytest.raises(ValueError, match="NaN"):
+        part.wheels(np.array([[np.nan, 0.0], [0.0, 0.0], [0.0, 0.0]]))
+    env = gym.make("VisNav-Straight-v0", action_mode="twist")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(env.unwrapped)
+    # physical units, not the normalised [-1, 1] Gymnasium recommends for learning: a mode for robots, not training
+    assert [str(w.message) for w in caught if "normalized" not in str(w.message)] == []
+    env.reset(seed=0)
+    for _ in range(30):
+        _, _, terminated, truncated, info = env.step(np.array([2.0, 0.0]))
+    assert info["speed"] == pytest.approx(2.0, abs=0.05) and abs(info["yaw_rate"]) < 1e-9

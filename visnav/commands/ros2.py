@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import signal
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -47,17 +49,26 @@ def _node(args: argparse.Namespace) -> Any:
     return DdsNode(args.domain_id)
 
 
-def _stop_on_signals(node: Any) -> threading.Event:
-    """An event set by SIGINT / SIGTERM (which also wake the node's wait): the node stops, publishing a stop."""
+@contextlib.contextmanager
+def _stop_on_signals(node: Any) -> Iterator[threading.Event]:
+    """An event set by SIGINT / SIGTERM (which also wake the node's wait), for the node to stop cleanly, publishing
+    a stop; the previous handlers come back afterwards."""
     stop = threading.Event()
 
     def handler(signum: int, frame: Any) -> None:
         stop.set()
         node.wake()
 
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return stop
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
 
 
 def _log(line: str) -> None:
@@ -93,13 +104,13 @@ def _drive(args: argparse.Namespace) -> None:
         for name in (topics.rgb, topics.depth, topics.odom, topics.route, topics.battery, topics.cmd_vel,
                      *((topics.cmd_vel_stamped,) if topics.cmd_vel_stamped else ())):
             dds_topic(name)  # a bad topic name: one line before anything is on the wire
-        stop = _stop_on_signals(node)
         until = time.monotonic() + args.duration if args.duration else float("inf")
         cam = env.camera
         _log(f"driving {agent.meta.get('algo', 'a policy')} ({cam.width}x{cam.height} camera, keys "
              f"{','.join(env.observation_keys)}): {topics.rgb} + {topics.depth} + {topics.odom} + {topics.route} -> "
              f"{topics.cmd_vel}")
-        stats = run_drive(node, core, lambda: stop.is_set() or time.monotonic() >= until)
+        with _stop_on_signals(node) as stop:
+            stats = run_drive(node, core, lambda: stop.is_set() or time.monotonic() >= until)
         summary = stats.summary()
         _log(f"stopped after {summary['decisions']} decisions")
         if args.stats:
@@ -134,12 +145,9 @@ def _sim(args: argparse.Namespace) -> None:
             records.write_text("")
         mcap = McapLog(args.mcap) if args.mcap else None
         node = _node(args)
-        stop = _stop_on_signals(node)
         link = SimLink(node, options, mcap)
 
         def factory(env: Any) -> RemoteController:
-            if stop.is_set():
-                raise KeyboardInterrupt
             return RemoteController(env, link)
 
         def finished(trace: Any) -> None:
@@ -150,6 +158,7 @@ def _sim(args: argparse.Namespace) -> None:
         mode = "lockstep on " + args.stamped_topic if args.lockstep else "real time"
         _log(f"simulating {args.suite}/{args.split} ({mode}): {topics.rgb} + {topics.depth} + {topics.odom} + "
              f"{topics.route} -> {topics.cmd_vel}")
+        previous = signal.signal(signal.SIGTERM, _interrupt)  # as Ctrl-C: the MCAP file is finished, exit 130
         try:
             traces = evaluate(factory, args.suite, args.split, episodes=args.episodes,
                               seed=EVAL_SEED if args.seed is None else args.seed, algo="ros2",
@@ -158,6 +167,7 @@ def _sim(args: argparse.Namespace) -> None:
         except NoController as exc:
             raise CLIError(str(exc)) from exc
         finally:
+            signal.signal(signal.SIGTERM, previous)
             if mcap is not None:
                 mcap.close()
     metrics = aggregate_metrics(traces)
