@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import signal
 import sys
 import threading
@@ -34,18 +35,37 @@ def _rate(text: str) -> float:
     return value
 
 
-def _node(args: argparse.Namespace) -> Any:
-    """The DDS node of ``--domain-id`` / ``--loopback`` (Cyclone's configuration is set before it loads)."""
+def _node(args: argparse.Namespace, name: str) -> Any:
+    """The node of ``--transport`` (rclpy where importable, else Cyclone DDS), ``--domain-id`` and ``--loopback``
+    (set before the DDS library loads)."""
     try:
-        import cyclonedds  # noqa: F401
         import mcap  # noqa: F401
         import rosbags  # noqa: F401
     except ImportError as exc:
         raise CLIError(f"{_MISSING} ({exc.name} is not installed)") from exc
-    from visnav.ros2.dds import DdsNode, use_loopback
+    from visnav.ros2.dds import use_loopback
 
     if args.loopback:
         use_loopback()
+        # a ROS installation's own switch to this machine (Humble's, and Jazzy's successor)
+        os.environ.setdefault("ROS_LOCALHOST_ONLY", "1")
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if args.transport != "cyclonedds":
+        try:
+            import rclpy  # noqa: F401
+        except ImportError:
+            if args.transport == "rclpy":
+                raise CLIError("--transport rclpy: rclpy is not importable (source a ROS 2 installation)") from None
+        else:
+            from visnav.ros2.rclpy_node import RclpyNode
+
+            return RclpyNode(args.domain_id, name)
+    try:
+        import cyclonedds  # noqa: F401
+    except ImportError as exc:
+        raise CLIError(f"{_MISSING} ({exc.name} is not installed)") from exc
+    from visnav.ros2.dds import DdsNode
+
     return DdsNode(args.domain_id)
 
 
@@ -98,12 +118,12 @@ def _drive(args: argparse.Namespace) -> None:
     with writing_to("--stats", args.stats):
         if args.stats:
             Path(args.stats).parent.mkdir(parents=True, exist_ok=True)
-        node = _node(args)
         from visnav.ros2.dds import dds_topic
 
         for name in (topics.rgb, topics.depth, topics.odom, topics.route, topics.battery, topics.cmd_vel,
                      *((topics.cmd_vel_stamped,) if topics.cmd_vel_stamped else ())):
             dds_topic(name)  # a bad topic name: one line before anything is on the wire
+        node = _node(args, "visnav_drive")
         until = time.monotonic() + args.duration if args.duration else float("inf")
         cam = env.camera
         _log(f"driving {agent.meta.get('algo', 'a policy')} ({cam.width}x{cam.height} camera, keys "
@@ -144,7 +164,7 @@ def _sim(args: argparse.Namespace) -> None:
             records.parent.mkdir(parents=True, exist_ok=True)
             records.write_text("")
         mcap = McapLog(args.mcap) if args.mcap else None
-        node = _node(args)
+        node = _node(args, "visnav_sim")
         link = SimLink(node, options, mcap)
 
         def factory(env: Any) -> RemoteController:
@@ -180,6 +200,9 @@ def _sim(args: argparse.Namespace) -> None:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--transport", choices=["auto", "rclpy", "cyclonedds"], default="auto",
+                   help="auto (default): rclpy where a ROS 2 installation is sourced (a node of its ROS graph, on its "
+                        "RMW), else Eclipse Cyclone DDS speaking ROS 2's wire conventions; or either one by name")
     p.add_argument("--domain-id", type=int_range(0, 232), default=None,
                    help="DDS domain (default: ROS_DOMAIN_ID, else 0), as ROS 2 nodes use")
     p.add_argument("--loopback", action="store_true",
