@@ -62,7 +62,7 @@ def test_each_encoding_gives_the_policy_its_observation(rgb_encoding: str, depth
     _frame(core, 1.0, RGB, DEPTH, rgb_encoding=rgb_encoding, depth_encoding=depth_encoding)
     assert core.ready()
     command, stamp = core.decide()
-    assert stamp == 1.0
+    assert (stamp.sec, stamp.nanosec) == (1, 0)  # the colour frame's own stamp, as it came
     seen = agent.seen[0]
     assert np.array_equal(seen["rgb"], RGB)
     tolerance = 0 if depth_encoding == "32FC1" else 1  # millimetres round to within one depth code

@@ -98,6 +98,7 @@ class _Input:
 
     value: Any = None
     stamp: float = -math.inf
+    header_stamp: M.Time | None = None
     received: float = -math.inf
     source_ns: int = 0
     fresh: bool = False
@@ -140,6 +141,7 @@ class DriveCore:
         self.battery: float | None = None
         self.tracker: RouteTracker | None = None
         self.last_stamp = -math.inf
+        self.last_header_stamp = M.Time()
         self.last_twist: M.Twist = twist(0.0, 0.0)
         self.decisions = 0
         self.episode_decisions = 0
@@ -165,6 +167,7 @@ class DriveCore:
             return
         info = getattr(msg, "sample_info", None)
         slot.value, slot.stamp, slot.received, slot.fresh = value, stamp, received, True
+        slot.header_stamp = msg.header.stamp
         slot.source_ns = int(getattr(info, "source_timestamp", 0) or 0)
 
     def on_rgb(self, msg: M.Image, received: float) -> None:
@@ -210,13 +213,13 @@ class DriveCore:
         oldest = min(self.rgb.received, self.depth.received, self.odom.received)
         return now - oldest > self.config.stale_after_s
 
-    def decide(self) -> tuple[M.Twist, float] | None:
-        """The command for the inputs of :meth:`ready`, and its frame's stamp; ``None`` when the rate limit skips
-        this frame. A frame with the last decision's stamp gets the last command again."""
+    def decide(self) -> tuple[M.Twist, M.Time] | None:
+        """The command for the inputs of :meth:`ready`, and its colour frame's stamp; ``None`` when the rate limit
+        skips this frame. A frame with the last decision's stamp gets the last command again."""
         stamp = self.rgb.stamp
         self.rgb.fresh = self.depth.fresh = self.odom.fresh = False
         if stamp <= self.last_stamp:
-            return self.last_twist, self.last_stamp
+            return self.last_twist, self.last_header_stamp
         if self.config.rate_hz > 0 and stamp - self.last_stamp < 0.75 / self.config.rate_hz:
             return None
         x, y, yaw, v, omega = self.odom.value
@@ -230,10 +233,10 @@ class DriveCore:
         command = self.agent.act({k: obs[k] for k in self.keys}, deterministic=True)
         left, right = self.actions.wheels(np.asarray(command)[None])[0]
         self.last_twist = twist(*wheels_to_twist(float(left), float(right), self.track))
-        self.last_stamp = stamp
+        self.last_stamp, self.last_header_stamp = stamp, self.rgb.header_stamp
         self.decisions += 1
         self.episode_decisions += 1
-        return self.last_twist, stamp
+        return self.last_twist, self.last_header_stamp
 
     def newest_input_ns(self) -> int:
         """The source timestamp (ns, the sender's clock) of the newest input of the last set."""
@@ -311,8 +314,7 @@ def run_drive(node: Any, core: DriveCore, should_stop: Callable[[], bool]) -> Dr
                 command, stamp = decided
                 cmd.publish(command)
                 if stamped is not None:
-                    stamped.publish(M.TwistStamped(header=M.Header(stamp=to_time(stamp), frame_id="base_link"),
-                                                   twist=command))
+                    stamped.publish(M.TwistStamped(header=M.Header(stamp=stamp, frame_id="base_link"), twist=command))
                 if core.decisions == before:
                     continue  # the last command again, for a re-sent frame
                 stats.processing_ms.append(1e3 * (time.monotonic() - taken))

@@ -10,7 +10,8 @@ Two clocks:
 
 * **real time** (default): a frame every ``1/decision_hz`` seconds of wall clock; the command is the
   latest ``Twist`` on ``cmd_vel``, or a stop when none came within ``stale_after_s``. Stamps are wall-clock
-  time, as a robot's are. This is what a user's own controller sees.
+  time, as a robot's are, and the route goes out again every second for a controller that joined late.
+  This is what a user's own controller sees.
 * **lockstep**: the simulator waits for the ``TwistStamped`` whose stamp is the frame's (``visnav ros2 drive
   --stamped-topic``), so every frame gets its own decision however slow either side is; stamps are
   simulated time (also on ``/clock``). A frame that gets no answer within ``resend_after_s`` is sent again
@@ -30,6 +31,10 @@ from visnav.agents import nearest_discrete_action
 from visnav.ros2 import messages as M
 from visnav.ros2.convert import to_time, twist_to_wheels
 from visnav.ros2.episode import EpisodeTopics, FrameSource, McapLog, outcome_message
+
+
+ROUTE_REPEAT_S = 1.0
+"""Real time: the route goes out again this often (a controller's route subscription need not be latched)."""
 
 
 class NoController(RuntimeError):
@@ -150,7 +155,7 @@ class RemoteController:
         self.env, self.link = env, link
         self.source = FrameSource(env, link.options.topics, link.options.depth_encoding)
         self._route: list[tuple[str, Any]] = []
-        self._due = 0.0
+        self._due = self._route_sent = 0.0
         robot = env.cfg.robot
         self.track, self.max_speed = robot.track_width, robot.v_max
 
@@ -162,11 +167,14 @@ class RemoteController:
         stamp = self._stamp()
         self._route = self.source.route(stamp)
         self.link.send(self._route, stamp)
-        self._due = time.monotonic()
+        self._due = self._route_sent = time.monotonic()
 
     def act(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> np.ndarray:
         stamp = self._stamp()
         frame = self.source.frame(obs, stamp)
+        if not self.link.options.lockstep and time.monotonic() - self._route_sent > ROUTE_REPEAT_S:
+            self.link.send(self._route, stamp, log=False)  # for a controller that joined since
+            self._route_sent = time.monotonic()
         self.link.send(frame, stamp)
         self._due += 1.0 / self.link.options.decision_hz
         command = self.link.command(frame, self._route, stamp, self._due)
