@@ -32,7 +32,6 @@ from visnav.ros2 import messages as M
 from visnav.ros2.convert import to_time, twist_to_wheels
 from visnav.ros2.episode import EpisodeTopics, FrameSource, McapLog, outcome_message
 
-
 ROUTE_REPEAT_S = 1.0
 """Real time: the route goes out again this often (a controller's route subscription need not be latched)."""
 
