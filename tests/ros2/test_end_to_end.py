@@ -69,3 +69,28 @@ def test_sim_and_drive_reach_the_goals_the_evaluation_reaches(tmp_path: Path, dd
         assert counts[topic] == decisions, topic
     assert counts["/plan"] == EPISODES and counts["/visnav/outcome"] == EPISODES
     assert [o["end"] for o in outcomes] == [r["extra"]["end"] for r in remote]
+
+
+@pytest.mark.timeout(600)
+def test_real_time_sim_is_driven_by_the_latest_twist(tmp_path: Path, dds_domain: int) -> None:
+    """Without lockstep the simulator runs at 15 Hz on the latest cmd_vel, as a robot base does: the node keeps up
+    (a decision for nearly every frame) and the robot drives the episode to an end."""
+    domain = ["--domain-id", str(dds_domain)]
+    drive = subprocess.Popen([*VISNAV, "ros2", "drive", "--pretrained", "--stats", str(tmp_path / "stats.json"),
+                              *domain], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                             env=dict(os.environ))
+    try:
+        while "driving" not in (line := drive.stderr.readline()):  # the node is up (policy loaded)
+            assert line, "the drive node ended before it started driving"
+        sim = subprocess.run([*VISNAV, "ros2", "sim", "--episodes", "1", "--records", str(tmp_path / "records.jsonl"),
+                              "--json", *domain], capture_output=True, text=True, timeout=500, env=dict(os.environ))
+    finally:
+        drive.send_signal(signal.SIGTERM)
+        drive.communicate(timeout=60)
+    assert sim.returncode == 0, sim.stderr[-2000:]
+    (record,) = [json.loads(line) for line in (tmp_path / "records.jsonl").read_text().splitlines()]
+    frames = len(record["time"])
+    assert record["extra"]["end"] in ("goal", "collision", "timeout")
+    stats = json.loads((tmp_path / "stats.json").read_text())
+    assert stats["decisions"] >= 0.8 * frames  # it kept up with 15 Hz
+    assert record["route_progress"][-1] > 5.0  # it drove
