@@ -131,3 +131,40 @@ def test_a_stage_summary_is_logged_when_it_finishes_and_when_a_rerun_skips_it(tm
     assert job.calls == []
     assert lines == ["[3/3] sum: stored, made from the same inputs: total 3",
                      "3 of 3 stages done before with the same inputs: skipped"]
+
+
+class StepPool:
+    """A pool that runs each submitted stage when asked for finished ones, one per call, recording what ran with
+    what: the concurrency a real pool would see."""
+
+    def __init__(self) -> None:
+        self.queue: list[tuple[str, object, bool]] = []
+        self.alongside: dict[str, set[str]] = {}
+
+    def submit(self, name, fn, exclusive=False) -> None:
+        self.queue.append((name, fn, exclusive))
+        for other, _, _ in self.queue:
+            self.alongside.setdefault(name, set()).add(other)
+            self.alongside.setdefault(other, set()).add(name)
+
+    def pending(self) -> int:
+        return len(self.queue)
+
+    def finished(self):
+        if not self.queue:
+            return []
+        name, fn, _ = self.queue.pop(0)
+        fn()
+        return [(name, 0.0, None)]
+
+
+def test_an_exclusive_stage_waits_until_nothing_else_can_run(tmp_path):
+    """A stage that times things runs alone: after the stages that are running or ready, before those that need it."""
+    out = tmp_path
+    stages = [Stage(f"w/{k}", (lambda k=k: (out / f"w{k}").write_text("x")), (out / f"w{k}",)) for k in range(3)]
+    stages.insert(1, Stage("timing", lambda: (out / "t").write_text("x"), (out / "t",), exclusive=True))
+    stages.append(Stage("after", lambda: (out / "a").write_text("x"), (out / "a",), needs=("timing", "w/0")))
+    pool = StepPool()
+    run_stages(out, stages, pool=pool)
+    assert pool.alongside["timing"] == {"timing"}  # nothing was submitted while it was pending or running
+    assert pool.alongside["w/0"] >= {"w/1", "w/2"}  # the others ran together

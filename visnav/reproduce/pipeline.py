@@ -259,6 +259,9 @@ def _run_in_pool(ledger: _Ledger, chosen: Sequence[Stage], pool: Pool) -> dict[s
     def settled(need: str) -> bool:
         return need not in label or need in ended
 
+    def _ready(stage: Stage) -> bool:
+        return all(settled(need) for need in stage.needs)
+
     while waiting or running:
         for stage in list(waiting):
             if any(need in failed or need in blocked for need in stage.needs):
@@ -267,6 +270,10 @@ def _run_in_pool(ledger: _Ledger, chosen: Sequence[Stage], pool: Pool) -> dict[s
                 ledger.say(f"{label[stage.name]} {stage.name}: not run, it needs a stage that failed")
                 continue
             if not all(settled(need) for need in stage.needs):
+                continue
+            if stage.exclusive and (running or any(_ready(s) for s in waiting if not s.exclusive)):
+                # it runs alone, so it waits until nothing else can: a pending task asking for every CPU keeps
+                # Ray from starting one-CPU tasks beside the running ones (seen: one core idle for minutes)
                 continue
             waiting.remove(stage)
             now = ledger.prepare(stage, label[stage.name])
