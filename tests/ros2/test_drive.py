@@ -12,7 +12,8 @@ from visnav.envs.config import env_config_from_kwargs
 from visnav.ros2 import messages as M
 from visnav.ros2.convert import DepthCoding, odometry_message, path_message, rgb_message, to_time
 from visnav.ros2.dds import DdsNode
-from visnav.ros2.drive import DriveConfig, DriveCore, DriveTopics, run_drive
+from visnav.ros2.drive import DriveConfig, DriveCore, run_drive
+from visnav.ros2.topics import Topics
 
 ENV = env_config_from_kwargs("suite", {"width": 24, "height": 16, "observation_keys": ["rgb", "depth", "state"]})
 PATH = np.column_stack([np.linspace(0, 20, 41), np.zeros(41), np.zeros(41), np.linspace(0, 20, 41)])
@@ -143,7 +144,7 @@ def test_watchdog_over_dds_stops_the_robot_within_the_limit(dds_domain: int) -> 
     node, peer = DdsNode(dds_domain), DdsNode(dds_domain)
     got: list[tuple[float, float]] = []  # (time it came, linear.x)
     peer.subscribe("/cmd_vel", M.Twist, "command", lambda msg, received: got.append((received, msg.linear.x)))
-    topics = DriveTopics()
+    topics = Topics()
     pubs = {name: peer.publisher(name, cls, profile) for name, cls, profile in (
         (topics.route, M.Path, "events"), (topics.odom, M.Odometry, "sensor"), (topics.depth, M.Image, "sensor"),
         (topics.rgb, M.Image, "sensor"))}

@@ -59,14 +59,15 @@ def test_nodes_talk_through_rclpy_with_the_profiles_qos(rclpy, dds_domain: int) 
 def test_drive_node_runs_on_rclpy(rclpy, dds_domain: int) -> None:
     from tests.ros2.test_drive import DEPTH, ENV, PATH, RGB, Recorder
     from visnav.ros2.convert import DepthCoding, odometry_message, rgb_message
-    from visnav.ros2.drive import DriveConfig, DriveCore, DriveTopics, run_drive
+    from visnav.ros2.drive import DriveConfig, DriveCore, run_drive
+    from visnav.ros2.topics import Topics
 
     agent = Recorder()
     core = DriveCore(agent, ENV, DriveConfig(rate_hz=0, supervisor=False), lambda line: None)
     node, peer = rclpy.RclpyNode(dds_domain, "drive"), rclpy.RclpyNode(dds_domain, "peer")
     commands = []
     peer.subscribe("/cmd_vel", M.Twist, "command", lambda msg, received: commands.append(msg.linear.x))
-    topics = DriveTopics()
+    topics = Topics()
     done = threading.Event()
     thread = threading.Thread(target=run_drive, args=(node, core, done.is_set))
     thread.start()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -117,6 +118,16 @@ def writing_to(flag: str, path: str | Path | None) -> Iterator[None]:
             what = "it" if culprit == target else str(culprit)
             reason = f"cannot write {what} ({exc.strerror or exc})"
         raise CLIError(f"{flag} {path}: {reason}") from exc
+
+
+def print_metrics(summary: dict[str, Any], as_json: bool) -> None:
+    """Prints an evaluation's metrics: one strict JSON object (a metric that cannot be computed, NaN, is
+    ``null``), or one aligned line per metric."""
+    if as_json:
+        print(json.dumps({k: None if isinstance(v, float) and v != v else v for k, v in summary.items()}))
+        return
+    for key, value in summary.items():
+        print(f"{key:28s} {value:.3f}" if isinstance(value, float) else f"{key:28s} {value}")
 
 
 def parse_assignments(items: list[str], flag: str = "--set") -> dict[str, Any]:

@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import json
 from functools import partial
 from pathlib import Path
 
-from visnav.commands import CLIError, add_policy_source, count, load_agent_arg, parse_assignments, seed, writing_to
+from visnav.commands import (
+    CLIError,
+    add_policy_source,
+    count,
+    load_agent_arg,
+    parse_assignments,
+    print_metrics,
+    seed,
+    writing_to,
+)
 from visnav.util import errors_name
 
 
@@ -65,12 +73,9 @@ def _run(args: argparse.Namespace) -> None:
     metrics = aggregate_metrics(traces)
     summary = {"suite": args.suite, "split": args.split, "algo": algo, **metrics}
     summary["episodes"] = int(metrics["episodes"])
+    print_metrics(summary, args.json)
     if args.json:
-        # strict JSON: a metric that cannot be computed (NaN) is null
-        print(json.dumps({k: None if isinstance(v, float) and v != v else v for k, v in summary.items()}))
         return
-    for key, value in summary.items():
-        print(f"{key:28s} {value:.3f}" if isinstance(value, float) else f"{key:28s} {value}")
     if records is not None:
         print(f"per-episode records: {records.resolve()}")
     if args.mcap:

@@ -13,7 +13,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from visnav.commands import CLIError, add_policy_source, count, int_range, load_agent_arg, seed, writing_to
+from visnav.commands import (
+    CLIError,
+    add_policy_source,
+    count,
+    int_range,
+    load_agent_arg,
+    print_metrics,
+    seed,
+    writing_to,
+)
 
 _MISSING = "visnav ros2 needs Cyclone DDS and the ROS 2 message tools: pip install 'visnav[ros2]'"
 
@@ -101,7 +110,7 @@ def _drive(args: argparse.Namespace) -> None:
     import torch
 
     from visnav.envs.config import env_config_from_kwargs
-    from visnav.ros2.drive import DriveConfig, DriveCore, DriveTopics, run_drive
+    from visnav.ros2.drive import DriveConfig, DriveCore, run_drive
 
     torch.set_num_threads(args.threads)
     agent = load_agent_arg(args)
@@ -110,8 +119,7 @@ def _drive(args: argparse.Namespace) -> None:
     if "robot" in trained:
         kwargs["robot"] = trained["robot"]
     env = env_config_from_kwargs("suite", kwargs)
-    topics = DriveTopics(rgb=args.rgb_topic, depth=args.depth_topic, odom=args.odom_topic, route=args.route_topic,
-                         battery=args.battery_topic, cmd_vel=args.cmd_vel_topic, cmd_vel_stamped=args.stamped_topic)
+    topics = _topics(args)
     config = DriveConfig(rate_hz=args.rate, stale_after_s=args.stale_after, supervisor=not args.no_supervisor,
                          topics=topics)
     core = DriveCore(agent, env, config, _log)
@@ -120,8 +128,7 @@ def _drive(args: argparse.Namespace) -> None:
             Path(args.stats).parent.mkdir(parents=True, exist_ok=True)
         from visnav.ros2.dds import dds_topic
 
-        for name in (topics.rgb, topics.depth, topics.odom, topics.route, topics.battery, topics.cmd_vel,
-                     *((topics.cmd_vel_stamped,) if topics.cmd_vel_stamped else ())):
+        for name in topics.names():
             dds_topic(name)  # a bad topic name: one line before anything is on the wire
         node = _node(args, "visnav_drive")
         until = time.monotonic() + args.duration if args.duration else float("inf")
@@ -142,7 +149,7 @@ def _sim(args: argparse.Namespace) -> None:
     from visnav.eval.records import append_jsonl
     from visnav.eval.runner import EVAL_SEED, evaluate
     from visnav.ros2.dds import dds_topic
-    from visnav.ros2.episode import EpisodeTopics, McapLog
+    from visnav.ros2.episode import McapLog
     from visnav.ros2.sim_peer import NoController, RemoteController, SimLink, SimOptions
     from visnav.sim.suite import SUITE_NAMES, get_suite
 
@@ -152,12 +159,13 @@ def _sim(args: argparse.Namespace) -> None:
         get_suite(args.suite, args.split)
     except KeyError as exc:
         raise CLIError(exc.args[0]) from exc
-    topics = EpisodeTopics(rgb=args.rgb_topic, depth=args.depth_topic, odom=args.odom_topic, route=args.route_topic,
-                           battery=args.battery_topic, cmd_vel=args.cmd_vel_topic)
-    for name in (*vars(topics).values(), args.stamped_topic):
+    if args.lockstep and not args.stamped_topic:
+        raise CLIError("--lockstep needs a --stamped-topic to wait on")
+    topics = _topics(args)
+    for name in topics.names():
         dds_topic(name)
-    options = SimOptions(topics=topics, cmd_vel_stamped=args.stamped_topic, lockstep=args.lockstep,
-                         stale_after_s=args.stale_after, give_up_s=args.give_up, depth_encoding=args.depth_encoding)
+    options = SimOptions(topics=topics, lockstep=args.lockstep, stale_after_s=args.stale_after,
+                         give_up_s=args.give_up, depth_encoding=args.depth_encoding)
     records = Path(args.records) if args.records else None
     with writing_to("--records", records), writing_to("--mcap", args.mcap):
         if records is not None:
@@ -192,11 +200,15 @@ def _sim(args: argparse.Namespace) -> None:
                 mcap.close()
     metrics = aggregate_metrics(traces)
     summary = {"suite": args.suite, "split": args.split, **metrics, "episodes": int(metrics["episodes"])}
-    if args.json:
-        print(json.dumps({k: None if isinstance(v, float) and v != v else v for k, v in summary.items()}))
-        return
-    for key, value in summary.items():
-        print(f"{key:28s} {value:.3f}" if isinstance(value, float) else f"{key:28s} {value}")
+    print_metrics(summary, args.json)
+
+
+def _topics(args: argparse.Namespace) -> Any:
+    """The :class:`~visnav.ros2.topics.Topics` of the ``--*-topic`` options."""
+    from visnav.ros2.topics import Topics
+
+    return Topics(rgb=args.rgb_topic, depth=args.depth_topic, odom=args.odom_topic, route=args.route_topic,
+                  battery=args.battery_topic, cmd_vel=args.cmd_vel_topic, cmd_vel_stamped=args.stamped_topic)
 
 
 def _common(p: argparse.ArgumentParser) -> None:

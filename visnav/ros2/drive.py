@@ -49,30 +49,7 @@ from visnav.ros2.convert import (
     twist,
     wheels_to_twist,
 )
-
-
-@dataclass(frozen=True)
-class DriveTopics:
-    """The node's ROS 2 topics.
-
-    Attributes:
-        rgb: colour image (``sensor_msgs/Image``, rgb8 or bgr8).
-        depth: depth image aligned with it (32FC1 metres or 16UC1 millimetres).
-        odom: ``nav_msgs/Odometry`` of the robot in the route's frame.
-        route: ``nav_msgs/Path`` to follow (its last pose is the goal).
-        battery: ``sensor_msgs/BatteryState`` (optional: a full battery is assumed until one arrives).
-        cmd_vel: where the ``geometry_msgs/Twist`` goes.
-        cmd_vel_stamped: if not empty, the same command as ``geometry_msgs/TwistStamped`` here, stamped with
-            its colour frame's stamp (what ``visnav ros2 sim --lockstep`` waits for).
-    """
-
-    rgb: str = "/camera/color/image_raw"
-    depth: str = "/camera/depth/image_raw"
-    odom: str = "/odom"
-    route: str = "/plan"
-    battery: str = "/battery_state"
-    cmd_vel: str = "/cmd_vel"
-    cmd_vel_stamped: str = ""
+from visnav.ros2.topics import Topics
 
 
 @dataclass(frozen=True)
@@ -89,7 +66,7 @@ class DriveConfig:
     rate_hz: float = 15.0
     stale_after_s: float = 0.2
     supervisor: bool = True
-    topics: DriveTopics = field(default_factory=DriveTopics)
+    topics: Topics = field(default_factory=Topics)
 
 
 @dataclass

@@ -5,7 +5,7 @@ would publish at that moment; ``visnav ros2 sim`` sends them, and :class:`McapLo
 commands and the outcome) to an MCAP file with ROS 2 schemas, which Foxglove opens and
 ``mcap-ros2-support`` or ``rosbags`` read.
 
-Topics (defaults; ``visnav ros2 sim`` can rename them):
+Topics (:class:`~visnav.ros2.topics.Topics`' defaults; ``visnav ros2 sim`` can rename them):
 
 =========================== ============================ ==================================================
 topic                       type                         what
@@ -28,7 +28,6 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,21 +46,8 @@ from visnav.ros2.convert import (
     twist,
     wheels_to_twist,
 )
+from visnav.ros2.topics import Topics
 from visnav.sim import kernels as K
-
-
-@dataclass(frozen=True)
-class EpisodeTopics:
-    """Topic names of the episode's messages (see the module docstring)."""
-
-    rgb: str = "/camera/color/image_raw"
-    depth: str = "/camera/depth/image_raw"
-    odom: str = "/odom"
-    tf: str = "/tf"
-    battery: str = "/battery_state"
-    route: str = "/plan"
-    cmd_vel: str = "/cmd_vel"
-    outcome: str = "/visnav/outcome"
 
 
 class FrameSource:
@@ -73,8 +59,8 @@ class FrameSource:
         depth_encoding: ``32FC1`` or ``16UC1``.
     """
 
-    def __init__(self, env: Any, topics: EpisodeTopics = EpisodeTopics(), depth_encoding: str = "32FC1") -> None:
-        self.env, self.topics, self.depth_encoding = env, topics, depth_encoding
+    def __init__(self, env: Any, topics: Topics | None = None, depth_encoding: str = "32FC1") -> None:
+        self.env, self.topics, self.depth_encoding = env, topics or Topics(), depth_encoding
         self.coding = DepthCoding(env.cfg.camera)
 
     @property

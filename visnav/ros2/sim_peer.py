@@ -30,7 +30,8 @@ import numpy as np
 from visnav.agents import nearest_discrete_action
 from visnav.ros2 import messages as M
 from visnav.ros2.convert import to_time, twist_to_wheels
-from visnav.ros2.episode import EpisodeTopics, FrameSource, McapLog, outcome_message
+from visnav.ros2.episode import FrameSource, McapLog, outcome_message
+from visnav.ros2.topics import Topics
 
 ROUTE_REPEAT_S = 1.0
 """Real time: the route goes out again this often (a controller's route subscription need not be latched)."""
@@ -45,8 +46,8 @@ class SimOptions:
     """Options of the simulator peer.
 
     Attributes:
-        topics: topic names of what it publishes and of ``cmd_vel``.
-        cmd_vel_stamped: lockstep: the ``TwistStamped`` topic it waits on.
+        topics: topic names of what it publishes and of ``cmd_vel`` (and, lockstep, of the ``TwistStamped`` it
+            waits on: ``topics.cmd_vel_stamped``).
         lockstep: wait for each frame's own command (see the module docstring); else real time.
         stale_after_s: real time: a ``Twist`` older than this counts as none (the robot stops).
         resend_after_s: lockstep: send a frame again after this long without its answer.
@@ -55,8 +56,7 @@ class SimOptions:
         decision_hz: real time: frames per second (the robot's decision rate).
     """
 
-    topics: EpisodeTopics = field(default_factory=EpisodeTopics)
-    cmd_vel_stamped: str = "/cmd_vel_stamped"
+    topics: Topics = field(default_factory=lambda: Topics(cmd_vel_stamped="/cmd_vel_stamped"))
     lockstep: bool = False
     stale_after_s: float = 0.5
     resend_after_s: float = 1.0
@@ -86,7 +86,7 @@ class SimLink:
         self.answers: dict[tuple[int, int], M.Twist] = {}
         node.subscribe(topics.cmd_vel, M.Twist, "command", self._on_twist)
         if options.lockstep:
-            node.subscribe(options.cmd_vel_stamped, M.TwistStamped, "command", self._on_stamped)
+            node.subscribe(topics.cmd_vel_stamped, M.TwistStamped, "command", self._on_stamped)
         self.offset = 0.0  # lockstep stamps: simulated seconds of the episodes before this one
         self.round_trip_ms: list[float] = []
 
@@ -121,8 +121,8 @@ class SimLink:
         while key not in self.answers:
             now = time.monotonic()
             if now - started > opts.give_up_s:
-                raise NoController(f"no command on {opts.cmd_vel_stamped} for {opts.give_up_s:g} s: is a controller "
-                                   "running (visnav ros2 drive --stamped-topic ...), on the same DDS domain?")
+                raise NoController(f"no command on {opts.topics.cmd_vel_stamped} for {opts.give_up_s:g} s: is a "
+                                   "controller running (visnav ros2 drive --stamped-topic ...), on the same DDS domain?")
             if now - sent > opts.resend_after_s:
                 self.send(route + frame, stamp, log=False)
                 sent = now
