@@ -122,7 +122,7 @@ class SimLink:
             now = time.monotonic()
             if now - started > opts.give_up_s:
                 raise NoController(f"no command on {opts.topics.cmd_vel_stamped} for {opts.give_up_s:g} s: is a "
-                                   "controller running (visnav ros2 drive --stamped-topic ...), on the same DDS domain?")
+                                   "controller running (visnav ros2 drive --stamped-topic ...) on the same DDS domain?")
             if now - sent > opts.resend_after_s:
                 self.send(route + frame, stamp, log=False)
                 sent = now
