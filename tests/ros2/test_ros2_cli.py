@@ -23,6 +23,7 @@ from visnav.cli import main
     (["ros2", "drive", "--pretrained", "--rate", "-3"], "--rate"),
     (["ros2", "drive", "--pretrained", "--stale-after", "0"], "--stale-after"),
     (["ros2", "sim", "--domain-id", "999"], "--domain-id"),
+    (["ros2", "sim", "--lockstep", "--stamped-topic", ""], "--lockstep needs a --stamped-topic"),
     (["evaluate", "--planner", "--suite", "sim", "--mcap", "x"], "--mcap: drives a policy"),
     (["evaluate", "--planner", "--suite", "sim", "--supervisor"], "--supervisor: drives a policy"),
 ])
