@@ -185,3 +185,15 @@ def test_route_tracker_gives_the_env_observation() -> None:
                 break
     env.close()
     assert compared > 60
+
+
+def test_route_heading_from_positions_and_quaternions_of_any_length() -> None:
+    """Planners often leave a path's orientations at identity: the heading comes from the positions. A repeated
+    pose adds no segment. A quaternion of length 2 is the same rotation."""
+    poses = [M.PoseStamped(pose=M.Pose(position=M.Point(x=float(i), y=float(i)))) for i in (0, 1, 1, 2, 3)]
+    path = path_array(M.Path(poses=poses))
+    assert len(path) == 4
+    np.testing.assert_allclose(path[:, 2], math.pi / 4)
+    np.testing.assert_allclose(path[:, 3], np.arange(4) * math.sqrt(2))
+    q = yaw_quaternion(2.0)
+    assert quaternion_yaw(M.Quaternion(2 * q.x, 2 * q.y, 2 * q.z, 2 * q.w)) == pytest.approx(2.0, abs=1e-12)

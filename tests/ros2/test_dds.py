@@ -76,3 +76,27 @@ def test_messages_cross_between_nodes(dds_domain: int) -> None:
     assert got[0].linear.x == 1.25
     assert got[0].sample_info.source_timestamp > 0
     assert PROFILES["sensor"].reliable is False and PROFILES["latched"].transient_local
+
+
+def test_a_message_that_breaks_its_callback_is_dropped_and_the_node_goes_on(dds_domain: int) -> None:
+    a, errors, got = None, [], []
+    b = DdsNode(dds_domain, on_error=lambda topic, exc: errors.append((topic, type(exc).__name__)))
+
+    def handle(msg, received):
+        if msg.linear.x < 0:
+            raise ValueError("negative")
+        got.append(msg.linear.x)
+
+    b.subscribe("/cmd_vel", M.Twist, "command", handle)
+    a = DdsNode(dds_domain)
+    pub = a.publisher("/cmd_vel", M.Twist, "command")
+    deadline = time.monotonic() + 10
+    while pub.subscribers() == 0:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    for x in (1.0, -1.0, 2.0):
+        pub.publish(M.Twist(linear=M.Vector3(x=x)))
+    pub.flush(2.0)
+    while len(got) < 2 and time.monotonic() < deadline:
+        b.spin_once(0.05)
+    assert got == [1.0, 2.0] and errors == [("/cmd_vel", "ValueError")]

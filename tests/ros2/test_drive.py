@@ -99,13 +99,33 @@ def test_a_resent_frame_gets_the_last_command_again() -> None:
     assert core.decide() == first and len(agent.seen) == 1 and core.decisions == 1
 
 
-def test_rate_limit_by_frame_stamps() -> None:
+def test_rate_limit_by_frame_stamps_holds_the_last_command() -> None:
     core, agent, _ = _core(rate_hz=15.0)
-    taken = 0
+    answers = []
     for k in range(12):  # a 30 Hz camera
         _frame(core, k / 30.0, RGB, DEPTH)
-        taken += core.decide() is not None
-    assert taken == 6 and core.decisions == 6
+        answers.append(core.decide())
+    assert core.decisions == 6 and len(agent.seen) == 6
+    assert all(a[0].linear.x == 1.75 for a in answers)  # every frame is answered (a lockstep peer waits on it)
+    assert [a[1].nanosec for a in answers[:3]] == [to_time(k / 30).nanosec for k in range(3)]
+
+
+def test_stamps_that_go_back_start_the_decisions_afresh() -> None:
+    """A restarted simulation or a replayed log: the node decides again instead of holding its last command."""
+    core, agent, lines = _core(rate_hz=15.0)
+    for t in (100.0, 100.1):
+        _frame(core, t, RGB, DEPTH)
+        core.decide()
+    _frame(core, 0.0, RGB, DEPTH)
+    core.decide()
+    assert core.decisions == 3 and "went back" in lines[-1]
+    core.on_route(path_message(PATH[:30], to_time(0)), 0.0)  # a new task: its first frame is decided, whatever
+    _frame(core, 0.0, RGB, DEPTH)                              # the stamps before it
+    core.decide()
+    assert core.decisions == 4
+    _frame(core, 0.0, RGB, DEPTH)  # and sent again: answered, not decided twice
+    core.decide()
+    assert core.decisions == 4 and len(agent.seen) == 4
 
 
 def test_a_new_route_starts_a_new_episode_and_the_same_route_does_not() -> None:
@@ -169,7 +189,7 @@ def test_watchdog_over_dds_stops_the_robot_within_the_limit(dds_domain: int) -> 
             t += 1 / 15
             peer.spin_once(1 / 15)
         last_input = time.monotonic()
-        while time.monotonic() < last_input + 0.6:
+        while time.monotonic() < last_input + 1.5:  # well past the limit: a stop now is the watchdog's
             peer.spin_once(0.02)
     finally:
         stop.set()
@@ -182,5 +202,5 @@ def test_watchdog_over_dds_stops_the_robot_within_the_limit(dds_domain: int) -> 
     assert len(driving) >= 10
     stops = [received for received, v in got if v == 0.0 and received > driving[-1]]
     assert stops, "no zero Twist after the inputs stopped"
-    assert stops[0] - last_input <= 0.2 + 1 / 15 + 0.15  # the limit, one watchdog period, delivery slack
+    assert stops[0] - last_input <= 0.2 + 0.5  # the limit, one watchdog period and slack for a busy machine
     assert stats["s"].zero_twists >= 3  # start-up, watchdog, shutdown

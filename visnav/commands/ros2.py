@@ -68,14 +68,21 @@ def _node(args: argparse.Namespace, name: str) -> Any:
         else:
             from visnav.ros2.rclpy_node import RclpyNode
 
-            return RclpyNode(args.domain_id, name)
+            try:
+                return RclpyNode(args.domain_id, name)
+            except Exception as exc:  # rclpy's own errors (RCLError, InvalidHandle ...) have no common base
+                raise CLIError(f"rclpy did not start a node: {type(exc).__name__}: {exc}") from exc
     try:
-        import cyclonedds  # noqa: F401
+        from cyclonedds.core import DDSException
     except ImportError as exc:
         raise CLIError(f"{_MISSING} ({exc.name} is not installed)") from exc
     from visnav.ros2.dds import DdsNode
 
-    return DdsNode(args.domain_id)
+    try:
+        return DdsNode(args.domain_id)
+    except DDSException as exc:
+        uri = os.environ.get("CYCLONEDDS_URI", "")
+        raise CLIError(f"Cyclone DDS did not start ({exc}); its configuration: CYCLONEDDS_URI={uri!r}") from exc
 
 
 @contextlib.contextmanager
@@ -136,8 +143,11 @@ def _drive(args: argparse.Namespace) -> None:
         _log(f"driving {agent.meta.get('algo', 'a policy')} ({cam.width}x{cam.height} camera, keys "
              f"{','.join(env.observation_keys)}): {topics.rgb} + {topics.depth} + {topics.odom} + {topics.route} -> "
              f"{topics.cmd_vel}")
-        with _stop_on_signals(node) as stop:
-            stats = run_drive(node, core, lambda: stop.is_set() or time.monotonic() >= until)
+        try:
+            with _stop_on_signals(node) as stop:
+                stats = run_drive(node, core, lambda: stop.is_set() or time.monotonic() >= until)
+        finally:
+            node.close()
         summary = stats.summary()
         _log(f"stopped after {summary['decisions']} decisions")
         if args.stats:
@@ -171,8 +181,8 @@ def _sim(args: argparse.Namespace) -> None:
         if records is not None:
             records.parent.mkdir(parents=True, exist_ok=True)
             records.write_text("")
-        mcap = McapLog(args.mcap) if args.mcap else None
         node = _node(args, "visnav_sim")
+        mcap = McapLog(args.mcap) if args.mcap else None
         link = SimLink(node, options, mcap)
 
         def factory(env: Any) -> RemoteController:
@@ -198,6 +208,7 @@ def _sim(args: argparse.Namespace) -> None:
             signal.signal(signal.SIGTERM, previous)
             if mcap is not None:
                 mcap.close()
+            node.close()
     metrics = aggregate_metrics(traces)
     summary = {"suite": args.suite, "split": args.split, **metrics, "episodes": int(metrics["episodes"])}
     print_metrics(summary, args.json)

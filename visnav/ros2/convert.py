@@ -31,7 +31,7 @@ from visnav.envs.route import route_offsets
 from visnav.ros2 import messages as M
 from visnav.sim import kernels as K
 from visnav.sim.camera import CameraConfig
-from visnav.sim.geometry import project_on_path
+from visnav.sim.geometry import polyline_headings, project_on_path
 
 COLOUR_ENCODINGS = ("rgb8", "bgr8")
 DEPTH_ENCODINGS = ("32FC1", "16UC1")
@@ -61,12 +61,13 @@ def yaw_quaternion(yaw: float) -> M.Quaternion:
 
 
 def quaternion_yaw(q: M.Quaternion) -> float:
-    """The yaw (rotation about z, in (−π, π]) of a quaternion; raises :class:`MessageError` if it is not finite
-    or has no length."""
+    """The yaw (rotation about z, in (−π, π]) of a quaternion of any length; raises :class:`MessageError` if it is
+    not finite or has no length."""
     values = (q.x, q.y, q.z, q.w)
     if not all(map(math.isfinite, values)) or sum(v * v for v in values) < 1e-12:
         raise MessageError(f"orientation {values} is not a rotation")
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    x, y, z, w = values  # both terms scale with the squared length, so atan2 needs no normalising
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
 
 
 def wheels_to_twist(left: float, right: float, track: float) -> tuple[float, float]:
@@ -137,22 +138,25 @@ def path_message(path: np.ndarray, stamp: M.Time, frame: str = "odom") -> M.Path
 
 
 def path_array(msg: M.Path) -> np.ndarray:
-    """The ``(P, 4)`` rows ``x, y, heading, s`` of a route, ``s`` the distance along it.
+    """The ``(P, 4)`` rows ``x, y, heading, s`` of a route: ``s`` the distance along it, the heading that of the
+    route's own direction at each pose (as the simulator's, from the positions: many planners leave the poses'
+    orientations at identity).
 
     Raises:
-        MessageError: fewer than two poses, a value that is not finite, or every pose at one point.
+        MessageError: fewer than two poses, a position that is not finite, or every pose at one point.
     """
     if len(msg.poses) < 2:
         raise MessageError(f"a route needs at least 2 poses, got {len(msg.poses)}")
-    rows = np.array([(p.pose.position.x, p.pose.position.y, quaternion_yaw(p.pose.orientation))
-                     for p in msg.poses], dtype=np.float64)
-    if not np.isfinite(rows).all():
+    xy = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses], dtype=np.float64)
+    if not np.isfinite(xy).all():
         raise MessageError("the route holds a position that is not finite")
-    step = np.hypot(np.diff(rows[:, 0]), np.diff(rows[:, 1]))
-    s = np.concatenate([[0.0], np.cumsum(step)])
-    if s[-1] <= 1e-6:
+    step = np.hypot(np.diff(xy[:, 0]), np.diff(xy[:, 1]))
+    keep = np.concatenate([[True], step > 1e-9])  # repeated poses: no direction between them
+    xy, step = xy[keep], step[keep[1:]]
+    if len(xy) < 2:
         raise MessageError("every pose of the route is at one point")
-    return np.column_stack([rows, s])
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    return np.column_stack([xy, polyline_headings(xy[:, 0], xy[:, 1]), s])
 
 
 # --------------------------------------------------------------------------- images

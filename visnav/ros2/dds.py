@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -88,6 +89,19 @@ PROFILES = {
 }
 
 
+def first_of_each_kind() -> Callable[[str, Exception], None]:
+    """An ``on_error`` that writes one stderr line for the first error of each type per topic."""
+    seen: set[tuple[str, str]] = set()
+
+    def report(topic: str, exc: Exception) -> None:
+        if (topic, type(exc).__name__) not in seen:
+            seen.add((topic, type(exc).__name__))
+            print(f"[visnav ros2] dropping a message on {topic}: {type(exc).__name__}: {exc}", file=sys.stderr,
+                  flush=True)
+
+    return report
+
+
 class Publisher:
     """One topic's writer: :meth:`publish` sends a message."""
 
@@ -101,15 +115,27 @@ class Publisher:
         """How many readers are matched now."""
         return len(self.writer.get_matched_subscriptions())
 
+    def flush(self, timeout_s: float) -> None:
+        """Waits up to ``timeout_s`` until the matched reliable readers have every message written (before the
+        node goes, so that its last stop arrives)."""
+        from cyclonedds.util import duration
+
+        self.writer.wait_for_acks(duration(seconds=timeout_s))
+
 
 class DdsNode:
     """A DDS participant holding a node's publishers and subscriptions, and the loop that serves them.
 
+    A sample that does not deserialise (a peer writing another layout under the same type name) or a callback
+    that raises is dropped: :meth:`spin_once` goes on, and ``on_error(topic, error)`` hears of it.
+
     Args:
         domain: the DDS domain (:func:`ros_domain`).
+        on_error: called with the topic and the exception of each dropped sample (default: one line on stderr
+            for the first of each kind per topic).
     """
 
-    def __init__(self, domain: int | None = None) -> None:
+    def __init__(self, domain: int | None = None, on_error: Callable[[str, Exception], None] | None = None) -> None:
         from cyclonedds.core import GuardCondition, WaitSet
         from cyclonedds.domain import DomainParticipant
 
@@ -118,7 +144,8 @@ class DdsNode:
         self._guard = GuardCondition(self.participant)
         self._waitset.attach(self._guard)
         self._topics: dict[str, Any] = {}
-        self._readers: list[tuple[Any, Any, Callable[[Any, float], None]]] = []
+        self._readers: list[tuple[str, Any, Any, Callable[[Any, float], None]]] = []
+        self.on_error = on_error or first_of_each_kind()
 
     def _topic(self, name: str, cls: type) -> Any:
         from cyclonedds.topic import Topic
@@ -143,7 +170,7 @@ class DdsNode:
         reader = DataReader(self.participant, self._topic(name, cls), PROFILES[profile].qos())
         condition = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
         self._waitset.attach(condition)
-        self._readers.append((reader, condition, callback))
+        self._readers.append((name, reader, condition, callback))
 
     def spin_once(self, timeout_s: float) -> int:
         """Waits up to ``timeout_s`` for messages (or :meth:`wake`) and hands each to its callback; returns how
@@ -151,11 +178,19 @@ class DdsNode:
         self._waitset.wait(max(0, int(timeout_s * 1e9)))
         self._guard.set(False)
         handled = 0
-        for reader, condition, callback in self._readers:
-            for msg in reader.take(N=64, condition=condition):
+        for name, reader, condition, callback in self._readers:
+            try:
+                samples = reader.take(N=64, condition=condition)
+            except Exception as exc:  # noqa: BLE001 - bytes from the wire that do not decode: dropped, not fatal
+                self.on_error(name, exc)
+                continue
+            for msg in samples:
                 if getattr(msg, "sample_info", None) is not None and not msg.sample_info.valid_data:
                     continue
-                callback(msg, time.monotonic())
+                try:
+                    callback(msg, time.monotonic())
+                except Exception as exc:  # noqa: BLE001 - one bad message must not end a robot's node
+                    self.on_error(name, exc)
                 handled += 1
         return handled
 

@@ -24,6 +24,7 @@ each kind per topic is logged with its reason, and the node goes on.
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -50,6 +51,8 @@ from visnav.ros2.convert import (
     wheels_to_twist,
 )
 from visnav.ros2.topics import Topics
+
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
 @dataclass(frozen=True)
@@ -127,12 +130,12 @@ class DriveCore:
 
     # ------------------------------------------------------------------ inputs
 
-    def _bad(self, topic: str, exc: MessageError) -> None:
+    def _bad(self, topic: str, exc: Exception) -> None:
         reason = str(exc)
         self.dropped[topic] = self.dropped.get(topic, 0) + 1
-        kind = reason.split(" ", 3)[:3]  # one line per kind of fault, not per differing number in it
-        if (topic, " ".join(kind)) not in self._warned:
-            self._warned.add((topic, " ".join(kind)))
+        kind = _NUMBER.sub("#", reason)  # one line per kind of fault, not per differing number in it
+        if (topic, kind) not in self._warned:
+            self._warned.add((topic, kind))
             self.log(f"dropping a message on {topic}: {reason}")
 
     def _take(self, slot: _Input, topic: str, msg: Any, received: float, decode: Callable[[Any], Any]) -> None:
@@ -175,6 +178,7 @@ class DriveCore:
         self.tracker = RouteTracker(path)
         self.agent.reset()
         self.episode_decisions = 0
+        self.last_stamp, self.last_twist = -math.inf, twist(0.0, 0.0)  # a new task may restart the clock
         self.log(f"new route: {len(path)} poses, {path[-1, 3]:.1f} m")
 
     # ------------------------------------------------------------------ decisions
@@ -190,15 +194,22 @@ class DriveCore:
         oldest = min(self.rgb.received, self.depth.received, self.odom.received)
         return now - oldest > self.config.stale_after_s
 
-    def decide(self) -> tuple[M.Twist, M.Time] | None:
-        """The command for the inputs of :meth:`ready`, and its colour frame's stamp; ``None`` when the rate limit
-        skips this frame. A frame with the last decision's stamp gets the last command again."""
-        stamp = self.rgb.stamp
+    def decide(self) -> tuple[M.Twist, M.Time]:
+        """The command for the inputs of :meth:`ready`, and the colour frame's stamp it answers.
+
+        A frame with the last decision's stamp (a re-send), or one that comes sooner than the rate allows, gets
+        the last command again (held, as a robot base would hold it). A stamp older than the last decision's
+        (a clock that went back: a restarted simulation, a replayed log) starts the decisions afresh.
+        """
+        stamp, header = self.rgb.stamp, self.rgb.header_stamp
         self.rgb.fresh = self.depth.fresh = self.odom.fresh = False
-        if stamp <= self.last_stamp:
-            return self.last_twist, self.last_header_stamp
-        if self.config.rate_hz > 0 and stamp - self.last_stamp < 0.75 / self.config.rate_hz:
-            return None
+        if stamp == self.last_stamp:
+            return self.last_twist, header
+        if stamp < self.last_stamp:
+            self.log(f"frame stamps went back from {self.last_stamp:.3f} s to {stamp:.3f} s: deciding afresh")
+            self.last_stamp = -math.inf
+        elif self.config.rate_hz > 0 and stamp - self.last_stamp < 0.75 / self.config.rate_hz:
+            return self.last_twist, header
         x, y, yaw, v, omega = self.odom.value
         obs = {"rgb": self.rgb.value, "depth": self.depth.value}
         obs.update(self.tracker.observe(x, y, yaw, v, omega, 1.0 if self.battery is None else self.battery,
@@ -281,27 +292,27 @@ def run_drive(node: Any, core: DriveCore, should_stop: Callable[[], bool]) -> Dr
 
     stop()
     next_stop = time.monotonic() + period
-    while not should_stop():
-        node.spin_once(min(period / 2, 0.05))
-        if core.ready():
-            taken = max(core.rgb.received, core.depth.received, core.odom.received)
-            before = core.decisions
-            decided = core.decide()
-            if decided is not None:
-                command, stamp = decided
+    try:
+        while not should_stop():
+            node.spin_once(min(period / 2, 0.05))
+            if core.ready():
+                taken = max(core.rgb.received, core.depth.received, core.odom.received)
+                before = core.decisions
+                command, stamp = core.decide()
                 cmd.publish(command)
                 if stamped is not None:
                     stamped.publish(M.TwistStamped(header=M.Header(stamp=stamp, frame_id="base_link"), twist=command))
-                if core.decisions == before:
-                    continue  # the last command again, for a re-sent frame
-                stats.processing_ms.append(1e3 * (time.monotonic() - taken))
-                source = core.newest_input_ns()
-                if source:
-                    stats.latency_ms.append(1e-6 * (time.time_ns() - source))
-        now = time.monotonic()
-        if core.stale(now) and now >= next_stop:
-            stop()
-            next_stop = now + period
-    stop()
+                if core.decisions > before:  # not the last command held or sent again
+                    stats.processing_ms.append(1e3 * (time.monotonic() - taken))
+                    source = core.newest_input_ns()
+                    if source:
+                        stats.latency_ms.append(1e-6 * (time.time_ns() - source))
+            now = time.monotonic()
+            if core.stale(now) and now >= next_stop:
+                stop()
+                next_stop = now + period
+    finally:
+        stop()  # also when the loop ends in an error: the robot is left standing
+        cmd.flush(0.5)
     stats.decisions, stats.dropped = core.decisions, dict(core.dropped)
     return stats

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from visnav.ros2 import messages as M
-from visnav.ros2.dds import PROFILES, ros_domain
+from visnav.ros2.dds import PROFILES, first_of_each_kind, ros_domain
 
 _OURS = {M.ros_type(cls): cls for cls in M.ALL_TYPES}
 
@@ -87,6 +87,14 @@ class _Publisher:
     def subscribers(self) -> int:
         return int(self._publisher.get_subscription_count())
 
+    def flush(self, timeout_s: float) -> None:
+        """Waits up to ``timeout_s`` for the reliable subscribers' acknowledgements (rclpy ≥ Humble)."""
+        wait = getattr(self._publisher, "wait_for_all_acked", None)
+        if wait is not None:
+            from rclpy.duration import Duration
+
+            wait(Duration(seconds=timeout_s))
+
 
 class RclpyNode:
     """A ROS 2 node named ``name`` in its own rclpy context, with :class:`~visnav.ros2.dds.DdsNode`'s methods.
@@ -96,7 +104,8 @@ class RclpyNode:
         name: the node's name in the ROS graph.
     """
 
-    def __init__(self, domain: int | None = None, name: str = "visnav") -> None:
+    def __init__(self, domain: int | None = None, name: str = "visnav",
+                 on_error: Callable[[str, Exception], None] | None = None) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -108,6 +117,7 @@ class RclpyNode:
         self._executor.add_node(self.node)
         self._guard = self.node.create_guard_condition(lambda: None)
         self._handled = 0
+        self.on_error = on_error or first_of_each_kind()
 
     def publisher(self, name: str, cls: type, profile: str) -> _Publisher:
         """A publisher of ``cls`` messages on ``name`` with the QoS ``profile``."""
@@ -118,7 +128,10 @@ class RclpyNode:
 
         def handle(msg: Any) -> None:
             self._handled += 1
-            callback(from_ros(msg), time.monotonic())
+            try:
+                callback(from_ros(msg), time.monotonic())
+            except Exception as exc:  # noqa: BLE001 - one bad message must not end a robot's node
+                self.on_error(name, exc)
 
         self.node.create_subscription(ros_class(cls), name, handle, _qos(profile))
 

@@ -83,7 +83,8 @@ class SimLink:
             (topics.route, M.Path, "latched"), (topics.outcome, M.String, "events"))}
         self.clock = node.publisher("/clock", M.Clock, "sensor") if options.lockstep else None
         self.latest: tuple[M.Twist, float] | None = None  # (Twist, time.monotonic() it came)
-        self.answers: dict[tuple[int, int], M.Twist] = {}
+        self.expected: tuple[int, int] | None = None  # lockstep: the stamp of the frame waiting for its command
+        self.answer: M.Twist | None = None
         node.subscribe(topics.cmd_vel, M.Twist, "command", self._on_twist)
         if options.lockstep:
             node.subscribe(topics.cmd_vel_stamped, M.TwistStamped, "command", self._on_stamped)
@@ -95,7 +96,13 @@ class SimLink:
 
     def _on_stamped(self, msg: M.TwistStamped, received: float) -> None:
         stamp = msg.header.stamp
-        self.answers[(stamp.sec, stamp.nanosec)] = msg.twist
+        if (stamp.sec, stamp.nanosec) == self.expected:  # others: a watchdog stop, an answer to an older frame
+            self.answer = msg.twist
+
+    def expect(self, stamp: float) -> None:
+        """Lockstep: the frame about to go out has this stamp; only its command is taken."""
+        t = to_time(stamp)
+        self.expected, self.answer = (t.sec, t.nanosec), None
 
     def send(self, messages: list[tuple[str, Any]], stamp: float, log: bool = True) -> None:
         """Publishes ``messages`` (and, with ``log``, writes them to the MCAP file: not for a re-send)."""
@@ -111,14 +118,14 @@ class SimLink:
         """The controller's command for the frame just sent (see the module docstring)."""
         opts = self.options
         if not opts.lockstep:
+            self.node.spin_once(max(0.0, due - time.monotonic()))  # at least once: a late frame still hears
             while (left := due - time.monotonic()) > 0:
                 self.node.spin_once(left)
             if self.latest is None or time.monotonic() - self.latest[1] > opts.stale_after_s:
                 return M.Twist()
             return self.latest[0]
-        key = (to_time(stamp).sec, to_time(stamp).nanosec)
         sent = started = time.monotonic()
-        while key not in self.answers:
+        while self.answer is None:
             now = time.monotonic()
             if now - started > opts.give_up_s:
                 raise NoController(f"no command on {opts.topics.cmd_vel_stamped} for {opts.give_up_s:g} s: is a "
@@ -128,8 +135,7 @@ class SimLink:
                 sent = now
             self.node.spin_once(0.05)
         self.round_trip_ms.append(1e3 * (time.monotonic() - started))
-        answer = self.answers.pop(key)
-        self.answers = {k: v for k, v in self.answers.items() if k > key}  # drop the stale ones
+        answer, self.answer, self.expected = self.answer, None, None
         return answer
 
     def outcome(self, trace: Any) -> None:
@@ -174,8 +180,11 @@ class RemoteController:
         if not self.link.options.lockstep and time.monotonic() - self._route_sent > ROUTE_REPEAT_S:
             self.link.send(self._route, stamp, log=False)  # for a controller that joined since
             self._route_sent = time.monotonic()
+        if self.link.options.lockstep:
+            self.link.expect(stamp)
         self.link.send(frame, stamp)
-        self._due += 1.0 / self.link.options.decision_hz
+        # real time: the next frame is due one period on, or now if this one is already late (no backlog)
+        self._due = max(self._due + 1.0 / self.link.options.decision_hz, time.monotonic())
         command = self.link.command(frame, self._route, stamp, self._due)
         if self.link.mcap is not None:
             self.link.mcap.write(self.link.options.topics.cmd_vel, command, stamp)

@@ -191,16 +191,21 @@ def resample_polyline(points: np.ndarray, ds: float) -> np.ndarray:
     out[:, 0] = x
     out[:, 1] = y
     out[:, 3] = s
-    # heading of the central differences (one-sided at the ends), the values of np.gradient
-    # without its generic-axis overhead (scenario generation resamples every road several times)
+    polyline_headings(x, y, out[:, 2])
+    return out
+
+
+def polyline_headings(x: np.ndarray, y: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """The heading (rad) at each vertex of a polyline of ≥ 2 points: the direction of the central differences,
+    one-sided at the ends (the values of ``np.gradient`` without its generic-axis overhead: scenario
+    generation resamples every road several times)."""
     dx = np.empty_like(x)
     dy = np.empty_like(y)
     dx[1:-1] = (x[2:] - x[:-2]) / 2.0
     dy[1:-1] = (y[2:] - y[:-2]) / 2.0
     dx[0], dy[0] = x[1] - x[0], y[1] - y[0]
     dx[-1], dy[-1] = x[-1] - x[-2], y[-1] - y[-2]
-    np.arctan2(dy, dx, out=out[:, 2])
-    return out
+    return np.arctan2(dy, dx, out=out)
 
 
 def offset_polyline(path: np.ndarray, offset: float) -> np.ndarray:
