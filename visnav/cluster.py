@@ -72,7 +72,7 @@ class RaySession:
             raise
         if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
             # a plain kill would skip the shutdown below and leave the raylet behind
-            self._old_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
+            self._old_sigterm = signal.signal(signal.SIGTERM, raise_interrupt)
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -122,5 +122,7 @@ def _short_temp() -> str:
     return "/tmp" if len(base.encode()) > 36 and os.path.isdir("/tmp") else base
 
 
-def _raise_interrupt(signum: int, frame: Any) -> None:
+def raise_interrupt(signum: int, frame: Any) -> None:
+    """A signal handler that ends the program as Ctrl-C does (``KeyboardInterrupt``), so that ``finally`` blocks
+    and context managers still clean up on a plain ``kill`` (SIGTERM)."""
     raise KeyboardInterrupt(f"signal {signum}")

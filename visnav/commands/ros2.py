@@ -103,10 +103,6 @@ def _stop_on_signals(node: Any) -> Iterator[threading.Event]:
             signal.signal(sig, old)
 
 
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
 def _log(line: str) -> None:
     print(f"[visnav ros2] {line}", file=sys.stderr, flush=True)
 
@@ -155,6 +151,7 @@ def _drive(args: argparse.Namespace) -> None:
 
 
 def _sim(args: argparse.Namespace) -> None:
+    from visnav.cluster import raise_interrupt  # the Ray session's handler: a kill ends the run as Ctrl-C
     from visnav.eval.metrics import aggregate_metrics
     from visnav.eval.records import append_jsonl
     from visnav.eval.runner import EVAL_SEED, evaluate
@@ -196,7 +193,7 @@ def _sim(args: argparse.Namespace) -> None:
         mode = "lockstep on " + args.stamped_topic if args.lockstep else "real time"
         _log(f"simulating {args.suite}/{args.split} ({mode}): {topics.rgb} + {topics.depth} + {topics.odom} + "
              f"{topics.route} -> {topics.cmd_vel}")
-        previous = signal.signal(signal.SIGTERM, _interrupt)  # as Ctrl-C: the MCAP file is finished, exit 130
+        previous = signal.signal(signal.SIGTERM, raise_interrupt)  # as Ctrl-C: the MCAP file is finished, exit 130
         try:
             traces = evaluate(factory, args.suite, args.split, episodes=args.episodes,
                               seed=EVAL_SEED if args.seed is None else args.seed, algo="ros2",

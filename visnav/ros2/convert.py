@@ -23,10 +23,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import cv2
 import numpy as np
 
+from visnav.envs.action import ACTION_PARTS
+from visnav.envs.config import EnvConfig
 from visnav.envs.route import route_offsets
 from visnav.ros2 import messages as M
 from visnav.sim import kernels as K
@@ -84,6 +87,22 @@ def twist_to_wheels(v: float, omega: float, track: float) -> tuple[float, float]
 def twist(v: float, omega: float) -> M.Twist:
     """A planar ``geometry_msgs/Twist``."""
     return M.Twist(linear=M.Vector3(x=float(v)), angular=M.Vector3(z=float(omega)))
+
+
+class CommandTwist:
+    """The ``Twist`` of an agent's command under an action mode (its own copy of the mode's state, e.g. the
+    interpolation's smoothing, so the env's is untouched)."""
+
+    def __init__(self, env_cfg: EnvConfig) -> None:
+        self.part = ACTION_PARTS[env_cfg.action.mode](env_cfg.action, env_cfg.robot, 1)
+        self.track = env_cfg.robot.track_width
+
+    def reset(self) -> None:
+        self.part.reset(0)
+
+    def __call__(self, command: Any) -> M.Twist:
+        left, right = self.part.wheels(np.asarray(command)[None])[0]
+        return twist(*wheels_to_twist(float(left), float(right), self.track))
 
 
 def odometry_message(x: float, y: float, yaw: float, v: float, omega: float, stamp: M.Time,

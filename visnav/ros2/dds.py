@@ -105,8 +105,8 @@ def first_of_each_kind() -> Callable[[str, Exception], None]:
 class Publisher:
     """One topic's writer: :meth:`publish` sends a message."""
 
-    def __init__(self, writer: Any, topic: str) -> None:
-        self.writer, self.topic = writer, topic
+    def __init__(self, writer: Any) -> None:
+        self.writer = writer
 
     def publish(self, msg: Any) -> None:
         self.writer.write(msg)
@@ -159,7 +159,7 @@ class DdsNode:
         """A writer of ``cls`` messages on ROS 2 topic ``name`` with QoS ``profile`` (:data:`PROFILES`)."""
         from cyclonedds.pub import DataWriter
 
-        return Publisher(DataWriter(self.participant, self._topic(name, cls), PROFILES[profile].qos()), name)
+        return Publisher(DataWriter(self.participant, self._topic(name, cls), PROFILES[profile].qos()))
 
     def subscribe(self, name: str, cls: type, profile: str, callback: Callable[[Any, float], None]) -> None:
         """Calls ``callback(msg, received)`` for every message on ``name`` (``received``: ``time.monotonic()``

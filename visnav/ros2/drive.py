@@ -33,11 +33,11 @@ from typing import Any
 import numpy as np
 
 from visnav.deploy.supervisor import SafetySupervisor, SupervisorConfig
-from visnav.envs.action import ACTION_PARTS
 from visnav.envs.config import EnvConfig
 from visnav.envs.flow_features import FLOW_KEY, FlowFeatures
 from visnav.ros2 import messages as M
 from visnav.ros2.convert import (
+    CommandTwist,
     DepthCoding,
     MessageError,
     RouteTracker,
@@ -48,7 +48,6 @@ from visnav.ros2.convert import (
     seconds,
     to_time,
     twist,
-    wheels_to_twist,
 )
 from visnav.ros2.topics import Topics
 
@@ -114,8 +113,7 @@ class DriveCore:
         supervisor = SupervisorConfig.for_camera(cam, config.rate_hz or env.robot.decision_hz)
         self.agent = SafetySupervisor(agent, supervisor) if config.supervisor else agent
         self.depth_coding = DepthCoding(cam)
-        self.actions = ACTION_PARTS[env.action.mode](env.action, env.robot, 1)
-        self.track = env.robot.track_width
+        self.command_twist = CommandTwist(env)
         self.flow = FlowFeatures.for_config(env, 1)
         self.rgb, self.depth, self.odom = _Input(), _Input(), _Input()
         self.battery: float | None = None
@@ -218,9 +216,7 @@ class DriveCore:
             rgb = self.rgb.value[None]
             features = self.flow.start(np.array([0]), rgb) if self.episode_decisions == 0 else self.flow.push(rgb)
             obs[FLOW_KEY] = features[0]
-        command = self.agent.act({k: obs[k] for k in self.keys}, deterministic=True)
-        left, right = self.actions.wheels(np.asarray(command)[None])[0]
-        self.last_twist = twist(*wheels_to_twist(float(left), float(right), self.track))
+        self.last_twist = self.command_twist(self.agent.act({k: obs[k] for k in self.keys}, deterministic=True))
         self.last_stamp, self.last_header_stamp = stamp, self.rgb.header_stamp
         self.decisions += 1
         self.episode_decisions += 1

@@ -33,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from visnav.envs.action import ACTION_PARTS
 from visnav.ros2 import messages as M
 from visnav.ros2.convert import (
+    CommandTwist,
     DepthCoding,
     battery_message,
     odometry_message,
@@ -43,8 +43,6 @@ from visnav.ros2.convert import (
     rgb_message,
     to_time,
     transform_message,
-    twist,
-    wheels_to_twist,
 )
 from visnav.ros2.topics import Topics
 from visnav.sim import kernels as K
@@ -98,22 +96,6 @@ def outcome_message(trace: Any) -> M.String:
         "success": bool(trace.success), "collision": bool(trace.collision), "collision_kind": trace.collision_kind,
         "decisions": len(trace.time),
         "route_completion": extra.get("route_completion"), "env_seed": extra.get("env_seed")}))
-
-
-class CommandTwist:
-    """The ``Twist`` of an agent's command under an action mode (its own copy of the mode's state, e.g. the
-    interpolation's smoothing, so the env's is untouched)."""
-
-    def __init__(self, env_cfg: Any) -> None:
-        self.part = ACTION_PARTS[env_cfg.action.mode](env_cfg.action, env_cfg.robot, 1)
-        self.track = env_cfg.robot.track_width
-
-    def reset(self) -> None:
-        self.part.reset(0)
-
-    def __call__(self, command: Any) -> M.Twist:
-        left, right = self.part.wheels(np.asarray(command)[None])[0]
-        return twist(*wheels_to_twist(float(left), float(right), self.track))
 
 
 # --------------------------------------------------------------------------- MCAP

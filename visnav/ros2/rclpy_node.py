@@ -78,8 +78,8 @@ def _qos(profile: str) -> Any:
 
 
 class _Publisher:
-    def __init__(self, publisher: Any, topic: str) -> None:
-        self._publisher, self.topic = publisher, topic
+    def __init__(self, publisher: Any) -> None:
+        self._publisher = publisher
 
     def publish(self, msg: Any) -> None:
         self._publisher.publish(to_ros(msg))
@@ -121,7 +121,7 @@ class RclpyNode:
 
     def publisher(self, name: str, cls: type, profile: str) -> _Publisher:
         """A publisher of ``cls`` messages on ``name`` with the QoS ``profile``."""
-        return _Publisher(self.node.create_publisher(ros_class(cls), name, _qos(profile)), name)
+        return _Publisher(self.node.create_publisher(ros_class(cls), name, _qos(profile)))
 
     def subscribe(self, name: str, cls: type, profile: str, callback: Callable[[Any, float], None]) -> None:
         """Calls ``callback(msg, received)`` with visnav's struct of every message on ``name``."""

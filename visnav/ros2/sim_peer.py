@@ -89,7 +89,6 @@ class SimLink:
         if options.lockstep:
             node.subscribe(topics.cmd_vel_stamped, M.TwistStamped, "command", self._on_stamped)
         self.offset = 0.0  # lockstep stamps: simulated seconds of the episodes before this one
-        self.round_trip_ms: list[float] = []
 
     def _on_twist(self, msg: M.Twist, received: float) -> None:
         self.latest = (msg, received)
@@ -134,7 +133,6 @@ class SimLink:
                 self.send(route + frame, stamp, log=False)
                 sent = now
             self.node.spin_once(0.05)
-        self.round_trip_ms.append(1e3 * (time.monotonic() - started))
         answer, self.answer, self.expected = self.answer, None, None
         return answer
 
