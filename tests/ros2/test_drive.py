@@ -204,3 +204,26 @@ def test_watchdog_over_dds_stops_the_robot_within_the_limit(dds_domain: int) -> 
     assert stops, "no zero Twist after the inputs stopped"
     assert stops[0] - last_input <= 0.2 + 0.5  # the limit, one watchdog period and slack for a busy machine
     assert stats["s"].zero_twists >= 3  # start-up, watchdog, shutdown
+
+
+def test_a_new_route_restarts_the_interpolation_smoothing() -> None:
+    """As the env does at an episode's start: the first command of a new task is not blended with the last one's."""
+    env = env_config_from_kwargs("suite", {"width": 24, "height": 16, "observation_keys": ["rgb", "depth", "state"],
+                                           "action": {"mode": "interpolation", "interpolation_smoothing": 0.5}})
+    left, straight = np.full(6, -1, np.float32), np.full(6, -1, np.float32)
+    left[3], straight[0] = 1, 1
+    scores = iter([left, straight, straight])
+    agent = Recorder()
+    agent.act = lambda obs, deterministic=True: next(scores)
+    core = DriveCore(agent, env, DriveConfig(rate_hz=0, supervisor=False), lambda line: None)
+    core.on_route(path_message(PATH, to_time(0)), 0.0)
+    _frame(core, 1.0, RGB, DEPTH)
+    core.decide()  # a left turn
+    core.on_route(path_message(PATH[:20], to_time(2)), 0.0)
+    _frame(core, 2.0, RGB, DEPTH)
+    first_of_new_task, _ = core.decide()
+    fresh = DriveCore(agent, env, DriveConfig(rate_hz=0, supervisor=False), lambda line: None)
+    fresh.on_route(path_message(PATH[:20], to_time(2)), 0.0)
+    _frame(fresh, 2.0, RGB, DEPTH)
+    unblended, _ = fresh.decide()
+    assert (first_of_new_task.linear.x, first_of_new_task.angular.z) == (unblended.linear.x, unblended.angular.z)

@@ -175,6 +175,7 @@ class DriveCore:
             return  # the same route again (a peer re-publishing it)
         self.tracker = RouteTracker(path)
         self.agent.reset()
+        self.command_twist.reset()  # as the env restarts its action mode (the interpolation's smoothing)
         self.episode_decisions = 0
         self.last_stamp, self.last_twist = -math.inf, twist(0.0, 0.0)  # a new task may restart the clock
         self.log(f"new route: {len(path)} poses, {path[-1, 3]:.1f} m")
