@@ -227,3 +227,24 @@ def test_a_new_route_restarts_the_interpolation_smoothing() -> None:
     _frame(fresh, 2.0, RGB, DEPTH)
     unblended, _ = fresh.decide()
     assert (first_of_new_task.linear.x, first_of_new_task.angular.z) == (unblended.linear.x, unblended.angular.z)
+
+
+def test_samples_the_transport_cannot_decode_are_counted_as_dropped() -> None:
+    class Node:  # the transport's side only: one undecodable sample on /odom, then nothing
+        on_error = None
+
+        def publisher(self, name, cls, profile):
+            return type("P", (), {"publish": lambda self, msg: None, "flush": lambda self, t: None})()
+
+        def subscribe(self, name, cls, profile, callback):
+            pass
+
+        def spin_once(self, timeout):
+            self.on_error("/odom", ValueError("truncated CDR"))
+
+    core, _, lines = _core(rate_hz=0)
+    spins = iter(range(3))
+    stats = run_drive(Node(), core, lambda: next(spins, None) is None)
+    assert stats.dropped == {"/odom": 3}
+    assert lines[-1] == "dropping a message on /odom: ValueError: truncated CDR"  # once, not three times
+    assert sum("truncated" in line for line in lines) == 1

@@ -128,8 +128,9 @@ class DriveCore:
 
     # ------------------------------------------------------------------ inputs
 
-    def _bad(self, topic: str, exc: Exception) -> None:
-        reason = str(exc)
+    def drop(self, topic: str, exc: Exception) -> None:
+        """Counts a message dropped on ``topic`` and logs the first of its kind (the reason without its numbers)."""
+        reason = str(exc) if isinstance(exc, MessageError) else f"{type(exc).__name__}: {exc}"
         self.dropped[topic] = self.dropped.get(topic, 0) + 1
         kind = _NUMBER.sub("#", reason)  # one line per kind of fault, not per differing number in it
         if (topic, kind) not in self._warned:
@@ -141,7 +142,7 @@ class DriveCore:
             value = decode(msg)
             stamp = seconds(msg.header.stamp)
         except MessageError as exc:
-            self._bad(topic, exc)
+            self.drop(topic, exc)
             return
         info = getattr(msg, "sample_info", None)
         slot.value, slot.stamp, slot.received, slot.fresh = value, stamp, received, True
@@ -162,13 +163,13 @@ class DriveCore:
         try:
             self.battery = battery_fraction(msg)
         except MessageError as exc:
-            self._bad(self.config.topics.battery, exc)
+            self.drop(self.config.topics.battery, exc)
 
     def on_route(self, msg: M.Path, received: float) -> None:
         try:
             path = path_array(msg)
         except MessageError as exc:
-            self._bad(self.config.topics.route, exc)
+            self.drop(self.config.topics.route, exc)
             return
         if self.tracker is not None and self.tracker.path.shape == path.shape and np.array_equal(self.tracker.path,
                                                                                                  path):
@@ -267,6 +268,7 @@ def run_drive(node: Any, core: DriveCore, should_stop: Callable[[], bool]) -> Dr
     ``Twist`` last.
     """
     topics = core.config.topics
+    node.on_error = core.drop  # a sample the transport cannot decode is a dropped message like any other
     cmd = node.publisher(topics.cmd_vel, M.Twist, "command")
     stamped = node.publisher(topics.cmd_vel_stamped, M.TwistStamped, "command") if topics.cmd_vel_stamped else None
     for name, cls, profile, callback in (
