@@ -67,3 +67,15 @@ def test_sim_interrupted_by_sigterm_leaves_a_finished_mcap(tmp_path: Path, dds_d
     topics = {channel.topic for _, channel, _, _ in read_mcap(tmp_path / "run.mcap")}
     assert {"/plan", "/camera/color/image_raw", "/cmd_vel"} <= topics
     assert not list(tmp_path.glob(".*"))
+
+
+@pytest.mark.parametrize("module", ["cyclonedds", "mcap", "rosbags"])
+def test_without_the_ros2_extra_mcap_and_ros2_say_what_to_install(module: str, monkeypatch, capsys) -> None:
+    monkeypatch.setitem(sys.modules, module, None)  # not importable
+    assert main(["evaluate", "--pretrained", "--suite", "sim", "--episodes", "1", "--mcap", "x"]) == 2
+    assert main(["ros2", "sim", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: --mcap needs Cyclone DDS and the ROS 2 message tools: pip install 'visnav[ros2]' "
+                   f"({module} is not installed)",
+                   f"error: visnav ros2 needs Cyclone DDS and the ROS 2 message tools: pip install 'visnav[ros2]' "
+                   f"({module} is not installed)"]

@@ -98,12 +98,9 @@ def _supervised(factory, agent):
 def _recorded(factory, directory: Path):
     """``factory`` with every agent writing its episodes to MCAP files in ``directory``, and the callback that
     ends an episode's file with its outcome."""
-    try:
-        import mcap  # noqa: F401
-        import rosbags  # noqa: F401
-    except ImportError as exc:
-        raise CLIError(f"--mcap needs the ROS 2 message tools: pip install 'visnav[ros2]' ({exc.name} is not "
-                       "installed)") from exc
+    from visnav.commands.ros2 import require_ros2_tools
+
+    require_ros2_tools("--mcap")
     from visnav.ros2.episode import McapRecorder
 
     with writing_to("--mcap", directory):

@@ -24,7 +24,17 @@ from visnav.commands import (
     writing_to,
 )
 
-_MISSING = "visnav ros2 needs Cyclone DDS and the ROS 2 message tools: pip install 'visnav[ros2]'"
+
+def require_ros2_tools(what: str) -> None:
+    """A one-line error unless the ``ros2`` extra is installed: Cyclone DDS (visnav's message types are its
+    structs, over either transport), rosbags and mcap."""
+    try:
+        import cyclonedds  # noqa: F401
+        import mcap  # noqa: F401
+        import rosbags  # noqa: F401
+    except ImportError as exc:
+        raise CLIError(f"{what} needs Cyclone DDS and the ROS 2 message tools: pip install 'visnav[ros2]' "
+                       f"({exc.name} is not installed)") from exc
 
 
 def _positive(text: str) -> float:
@@ -47,11 +57,7 @@ def _rate(text: str) -> float:
 def _node(args: argparse.Namespace, name: str) -> Any:
     """The node of ``--transport`` (rclpy where importable, else Cyclone DDS), ``--domain-id`` and ``--loopback``
     (set before the DDS library loads)."""
-    try:
-        import mcap  # noqa: F401
-        import rosbags  # noqa: F401
-    except ImportError as exc:
-        raise CLIError(f"{_MISSING} ({exc.name} is not installed)") from exc
+    require_ros2_tools("visnav ros2")
     from visnav.ros2.dds import use_loopback
 
     if args.loopback:
@@ -72,10 +78,8 @@ def _node(args: argparse.Namespace, name: str) -> Any:
                 return RclpyNode(args.domain_id, name)
             except Exception as exc:  # rclpy's own errors (RCLError, InvalidHandle ...) have no common base
                 raise CLIError(f"rclpy did not start a node: {type(exc).__name__}: {exc}") from exc
-    try:
-        from cyclonedds.core import DDSException
-    except ImportError as exc:
-        raise CLIError(f"{_MISSING} ({exc.name} is not installed)") from exc
+    from cyclonedds.core import DDSException
+
     from visnav.ros2.dds import DdsNode
 
     try:
